@@ -1,0 +1,29 @@
+# The two README commands: `make run` (the main job) and `make test` (lint, types, test suite).
+# Both create .venv on first use. torch==2.13.0 is installed first: on these machines it is a CPU
+# build on local disk, while letting pip resolve `torch` freely can pull a CUDA build of several GB.
+
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: install run test lint
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet -e ".[test,plot]"
+	touch $@
+
+run: install
+	$(BIN)/python examples/random_policy_ml10.py
+
+lint: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+test: lint
+	$(BIN)/python -m pytest

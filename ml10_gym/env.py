@@ -1,0 +1,206 @@
+"""The ML10 meta-environment: one or several Metaworld families behind the meta-env protocol."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import numpy.typing as npt
+from gymnasium import spaces
+
+from ml10_gym.tasks import (
+    ML10Task,
+    check_family,
+    metaworld_name,
+    resolve_families,
+    sample_tasks,
+    task_from_metaworld,
+)
+
+MAX_EPISODE_STEPS = 500
+"""Metaworld's hard horizon: its ``step`` raises past 500 steps in one episode."""
+
+DEFAULT_EPISODE_STEPS = 150
+"""The paper's episode length, the registered ``max_episode_steps``."""
+
+ObsType = npt.NDArray[np.float64]
+ActType = npt.NDArray[np.float32]
+
+
+def _observation_space() -> spaces.Box:
+    """Metaworld's goal-hidden observation space.
+
+    Two frames of (hand xyz, gripper opening, 14 object slots), then the goal's 3 slots, pinned to 0.
+    """
+    from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
+    hand = SawyerXYZEnv._HAND_SPACE
+    objects = np.full(14, np.inf)
+    frame_high = np.hstack((hand.high, 1.0, objects))
+    frame_low = np.hstack((hand.low, -1.0, -objects))
+    low = np.hstack((frame_low, frame_low, np.zeros(3)))
+    high = np.hstack((frame_high, frame_high, np.zeros(3)))
+    return spaces.Box(low, high, dtype=np.float64)
+
+
+class ML10MetaEnv(gym.Env[ObsType, ActType]):
+    """Meta-World ML10 families as one Gymnasium meta-environment.
+
+    Observations are Metaworld's 39-d float64 vectors with the goal hidden (its 3 slots are zeros), so the
+    agent must infer the goal from rewards; actions are ``Box(-1, 1, (4,))`` (end-effector xyz displacement
+    and gripper). The task set is exactly ``metaworld.ML10(seed=benchmark_seed)``'s: 50 goal variations per
+    family. Metaworld envs are built lazily, one per family on first use, so making an env is cheap.
+
+    It follows the meta-env protocol of :mod:`ml10_gym.protocol`: :meth:`sample_tasks`, :meth:`set_task`
+    (takes effect at the next reset and persists) and :meth:`get_task`. If no task was set, the first reset
+    picks one at random (reproducibly for a given ``reset(seed=...)``).
+
+    ``info`` holds Metaworld's per-step entries, with ``success`` as a float 0.0/1.0 every step and
+    ``task_name`` (the family). Through ``gym.make`` the :class:`~ml10_gym.wrappers.EpisodeSuccess` wrapper
+    adds ``is_success`` on the last step of every episode: 1.0 if the episode succeeded at *any* step, which
+    is what SB3 reads for ``rollout/success_rate``.
+
+    ``reset(seed=s)`` behaves like Metaworld's ``env.seed(s)`` followed by ``reset()`` (Metaworld's own
+    ``reset`` ignores its seed); it also seeds ``np_random``, which :meth:`sample_tasks` draws from.
+
+    :param families: ``"train"`` (10 families), ``"test"`` (5), one family name, or a list of names.
+    :param benchmark_seed: seed of ``metaworld.ML10`` whose goal variations are used.
+    :param terminate_on_success: end the episode (``terminated=True``) at the first successful step.
+    :param render_mode: ``"rgb_array"``, ``"depth_array"``, ``"human"`` or None, passed to Metaworld.
+    :param width: render width in pixels.
+    :param height: render height in pixels.
+    :param camera_name: a Metaworld camera (e.g. ``"corner"``), or None for the default.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 80}  # noqa: RUF012
+
+    def __init__(
+        self,
+        families: str | Iterable[str] = "train",
+        *,
+        benchmark_seed: int = 0,
+        terminate_on_success: bool = False,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera_name: str | None = None,
+    ) -> None:
+        self.families = resolve_families(families)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        if (
+            isinstance(benchmark_seed, bool)
+            or not isinstance(benchmark_seed, (int, np.integer))
+            or benchmark_seed < 0
+        ):
+            raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
+        self.benchmark_seed = int(benchmark_seed)
+        self.terminate_on_success = bool(terminate_on_success)
+        self.render_mode = render_mode
+        self._render_kwargs = {"width": width, "height": height, "camera_name": camera_name}
+        self.observation_space: spaces.Box = _observation_space()  # type: ignore[assignment]
+        self.action_space: spaces.Box = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)  # type: ignore[assignment]
+        self._envs: dict[str, Any] = {}  # one Metaworld env per family, built on first use
+        self._applied: dict[str, ML10Task] = {}  # the task each of them was last set to
+        self._task: ML10Task | None = None  # selected by set_task, used from the next reset on
+        self._episode_task: ML10Task | None = None
+        self._active: Any = None  # the Metaworld env of the current episode
+        self._episode_over = False
+
+    # -- meta-env protocol -------------------------------------------------------------------------------
+    def sample_tasks(self, n_tasks: int) -> list[ML10Task]:
+        """``n_tasks`` tasks spread evenly over the families (see :func:`ml10_gym.tasks.sample_tasks`)."""
+        return sample_tasks(self.families, n_tasks, self.np_random, self.benchmark_seed)
+
+    def set_task(self, task: ML10Task | Any) -> None:
+        """Select the task for the next reset; it persists across resets.
+
+        :param task: an :class:`~ml10_gym.tasks.ML10Task`, or a ``metaworld.Task`` of one of the families.
+        :raises ValueError: for a task of another family, naming both.
+        :raises TypeError: for anything that is not a task.
+        """
+        if not isinstance(task, ML10Task):
+            if not (hasattr(task, "env_name") and hasattr(task, "data")):
+                raise TypeError(f"set_task takes an ML10Task or a metaworld.Task, got {type(task).__name__}")
+            task = task_from_metaworld(task, self.benchmark_seed)
+        family = check_family(task.family)
+        if family not in self.families:
+            raise ValueError(
+                f"task of family {family!r} cannot be set on an env of families {list(self.families)}"
+            )
+        self._task = task  # the running episode, if any, keeps its task until the next reset
+
+    def get_task(self) -> ML10Task:
+        """The task set last, or the one the first reset chose."""
+        if self._task is None:
+            raise RuntimeError("no task yet: call set_task(task) or reset() first")
+        return self._task
+
+    # -- gymnasium API -----------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        """Start an episode of the current task. ``options={"task": task}`` sets a task first."""
+        super().reset(seed=seed)
+        if options and "task" in options:
+            self.set_task(options["task"])
+        if self._task is None:  # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
+            self._task = sample_tasks(self.families, 1, np.random.default_rng(seed), self.benchmark_seed)[0]
+        task = self._task
+        env = self._metaworld_env(task.family)
+        if seed is not None:
+            env.seed(seed)
+        if self._applied.get(task.family) != task:
+            env.set_task(task.to_metaworld())
+            self._applied[task.family] = task
+        obs, _ = env.reset()
+        self._active, self._episode_task, self._episode_over = env, task, False
+        return obs, {"task_name": task.family}
+
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._active is None:
+            raise RuntimeError("ML10MetaEnv.step() called before reset(); call reset() after making the env")
+        if self._episode_over:
+            raise RuntimeError(
+                "the episode is over (terminated or truncated); call reset() before stepping again"
+            )
+        action = np.asarray(action)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        obs, reward, terminated, truncated, info = self._active.step(action)
+        info = dict(info)
+        info["success"] = float(info.get("success", 0.0))
+        info["task_name"] = self._episode_task.family  # type: ignore[union-attr]  # set with _active
+        terminated = bool(terminated) or (self.terminate_on_success and info["success"] > 0)
+        self._episode_over = terminated or bool(truncated)
+        return obs, float(reward), terminated, bool(truncated), info
+
+    def render(self) -> Any:
+        if self.render_mode is None:
+            gym.logger.warn("render() called on an ML10MetaEnv made without render_mode; returning None")
+            return None
+        if self._active is None:
+            raise RuntimeError("render() needs an episode: call reset() first")
+        return self._active.render()
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+        self._applied.clear()
+        self._active = None
+
+    # -- internals ---------------------------------------------------------------------------------------
+    def _metaworld_env(self, family: str) -> Any:
+        if family not in self._envs:
+            from metaworld.env_dict import ALL_V3_ENVIRONMENTS
+
+            env_cls = ALL_V3_ENVIRONMENTS[metaworld_name(family)]
+            self._envs[family] = env_cls(render_mode=self.render_mode, **self._render_kwargs)
+        return self._envs[family]

@@ -1,0 +1,209 @@
+"""Functional calls over an SB3 ``ActorCriticPolicy``, and MAML's inner step.
+
+Parameters travel as dicts ``{name: tensor}`` keyed by the policy's own parameter names (those of
+``policy.state_dict()``), so an adapted dict loads straight into a policy. A *batched* dict holds one set
+per task along a leading dimension; :func:`actor_outputs` maps it over the tasks with ``torch.func.vmap``.
+The policy module itself is never modified: ``torch.func.functional_call`` substitutes the tensors.
+
+The inner step is vanilla policy gradient (Finn et al., 2017, eq. 1 with the REINFORCE loss):
+``theta_i' = theta - inner_lr * grad L_i(theta)``, ``L_i = -mean_t(log pi(a_t|s_t) * A_t)``.
+Only the *actor* parameters are adapted: the policy MLP, the action head and, for Gaussian policies,
+``log_std`` (``MAMLTRPO(adapt_log_std=False)`` keeps it out of the inner step), as in the MAML-TRPO
+implementations of garage and learn2learn.
+The value head never enters the action distribution and is left out.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Collection, Sequence
+from typing import cast
+
+import torch as th
+from stable_baselines3.common.distributions import (
+    CategoricalDistribution,
+    DiagGaussianDistribution,
+    Distribution,
+)
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch import nn
+from torch.func import functional_call, vmap
+
+Params = dict[str, th.Tensor]
+
+SUPPORTED_DISTRIBUTIONS = (DiagGaussianDistribution, CategoricalDistribution)
+
+
+class _ActorOutput(nn.Module):
+    """``forward`` = the actor path of an SB3 policy (features -> policy MLP -> action head).
+
+    ``functional_call`` only calls ``forward``, so this small module exposes the actor path as one.
+    """
+
+    def __init__(self, policy: ActorCriticPolicy) -> None:
+        super().__init__()
+        self.policy = policy
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        features = cast(th.Tensor, self.policy.extract_features(obs, self.policy.pi_features_extractor))
+        # SB3's preprocessing casts to float32; follow the weights instead, so float64 checks stay float64.
+        features = features.to(cast(th.Tensor, self.policy.action_net.weight).dtype)
+        return self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+
+
+def check_policy(policy: ActorCriticPolicy) -> None:
+    """Refuse policies the functional inner step cannot handle, saying what is supported."""
+    if not isinstance(policy, ActorCriticPolicy):
+        raise TypeError(
+            f"MAML needs an SB3 ActorCriticPolicy (e.g. 'MlpPolicy'), got {type(policy).__name__}"
+        )
+    if not isinstance(policy.action_dist, SUPPORTED_DISTRIBUTIONS):
+        raise ValueError(
+            f"MAML supports Box (diagonal Gaussian) and Discrete (categorical) actions; the policy's "
+            f"distribution is {type(policy.action_dist).__name__}"
+        )
+
+
+def actor_parameter_names(policy: ActorCriticPolicy) -> list[str]:
+    """Names of the parameters the action distribution depends on, in ``named_parameters`` order."""
+    value_modules = [policy.value_net, policy.mlp_extractor.value_net]
+    if not policy.share_features_extractor:
+        value_modules.append(policy.vf_features_extractor)
+    value_ids = {id(p) for module in value_modules for p in module.parameters()}
+    return [name for name, p in policy.named_parameters() if id(p) not in value_ids]
+
+
+def actor_parameters(policy: ActorCriticPolicy, names: Sequence[str]) -> Params:
+    """The policy's current tensors for ``names`` (detached copies: changing them leaves the policy alone)."""
+    own = dict(policy.named_parameters())
+    return {name: own[name].detach().clone() for name in names}
+
+
+def batch_parameters(params: Params, n_tasks: int) -> Params:
+    """One copy of ``params`` per task, as expanded views (gradients flow back to ``params``)."""
+    return {name: p.unsqueeze(0).expand(n_tasks, *p.shape) for name, p in params.items()}
+
+
+def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Tensor) -> th.Tensor:
+    """Action-head outputs (Gaussian means or logits) of each task's parameters on its own observations.
+
+    :param batched_params: tensors with a leading task dimension T (``log_std`` may be among them; it is
+        not used here).
+    :param obs: observations of shape (T, N, *obs_shape) or (T, *obs_shape).
+    :return: outputs of shape (T, N, action_dim) or (T, action_dim).
+    """
+    module = _ActorOutput(policy)
+    prefixed = {f"policy.{name}": p for name, p in batched_params.items() if name != "log_std"}
+
+    def one_task(task_params: Params, task_obs: th.Tensor) -> th.Tensor:
+        return functional_call(module, task_params, (task_obs,), strict=False)
+
+    return vmap(one_task)(prefixed, obs)
+
+
+def action_distribution(
+    policy: ActorCriticPolicy, batched_params: Params, outputs: th.Tensor
+) -> DiagGaussianDistribution | CategoricalDistribution:
+    """A fresh SB3 distribution from :func:`actor_outputs` (never the policy's shared ``action_dist``)."""
+    dist = copy.copy(policy.action_dist)
+    if isinstance(dist, DiagGaussianDistribution):
+        log_std = batched_params["log_std"]
+        while log_std.dim() < outputs.dim():  # (T, A) -> (T, 1, A) against (T, N, A)
+            log_std = log_std.unsqueeze(-2)
+        return dist.proba_distribution(outputs, log_std)
+    assert isinstance(dist, CategoricalDistribution)
+    return dist.proba_distribution(outputs)
+
+
+def distribution(
+    policy: ActorCriticPolicy, batched_params: Params, obs: th.Tensor
+) -> DiagGaussianDistribution | CategoricalDistribution:
+    """The action distribution of each task's parameters on its observations."""
+    return action_distribution(policy, batched_params, actor_outputs(policy, batched_params, obs))
+
+
+def log_prob(dist: Distribution, actions: th.Tensor) -> th.Tensor:
+    """Log-probability of ``actions`` per sample, for any number of leading dimensions.
+
+    SB3's ``Distribution.log_prob`` sums Gaussian dimensions over axis 1, which is only right for 2-D
+    batches; batched tasks are (T, N, A).
+    """
+    torch_dist = cast(th.distributions.Distribution, dist.distribution)
+    if isinstance(dist, DiagGaussianDistribution):
+        return torch_dist.log_prob(actions).sum(dim=-1)
+    logits = cast(th.distributions.Categorical, torch_dist).logits
+    return torch_dist.log_prob(actions.long().reshape(actions.shape[: logits.dim() - 1]))
+
+
+def kl_per_sample(p: Distribution, q: Distribution) -> th.Tensor:
+    """KL(p || q) per sample, summed over action dimensions (SB3's ``kl_divergence`` keeps them apart)."""
+    kl = th.distributions.kl_divergence(p.distribution, q.distribution)  # type: ignore[arg-type]
+    return kl.sum(dim=-1) if isinstance(p, DiagGaussianDistribution) else kl
+
+
+def policy_gradient_loss(log_prob: th.Tensor, advantages: th.Tensor) -> th.Tensor:
+    """Per-task REINFORCE loss ``-mean_t(log_prob * A)`` of (T, N) inputs: shape (T,)."""
+    return -(log_prob * advantages).mean(dim=-1)
+
+
+def inner_step(
+    policy: ActorCriticPolicy,
+    batched_params: Params,
+    obs: th.Tensor,
+    actions: th.Tensor,
+    advantages: th.Tensor,
+    inner_lr: float,
+    second_order: bool = True,
+    adapt: Collection[str] | None = None,
+) -> tuple[Params, th.Tensor]:
+    """One vanilla policy-gradient step per task, all tasks at once.
+
+    If ``batched_params`` carry a graph (they require grad), the adapted parameters are differentiable with
+    respect to them: through the gradient too when ``second_order`` (MAML), or with the gradient held
+    constant (first-order MAML, whose Jacobian is the identity). Otherwise the result is a plain tensor.
+
+    :param batched_params: (T, ...) parameters, one set per task.
+    :param obs: (T, N, *obs_shape) observations collected with these parameters.
+    :param actions: (T, N, ...) actions taken.
+    :param advantages: (T, N) advantages (constants).
+    :param inner_lr: the step size ``alpha``.
+    :param second_order: differentiate through the gradient (MAML) or not (first-order MAML).
+    :param adapt: names of the parameters to step; the others pass through unchanged (default: all).
+    :return: the adapted (T, ...) parameters and the per-task losses before the step (T,).
+    """
+    track = any(p.requires_grad for p in batched_params.values())
+    with th.enable_grad():
+        leaves = {
+            name: p if p.requires_grad else p.detach().requires_grad_(True)
+            for name, p in batched_params.items()
+        }
+        dist = distribution(policy, leaves, obs)
+        losses = policy_gradient_loss(log_prob(dist, actions), advantages)
+        # Each task's loss depends only on its own slice, so one backward pass gives every task's gradient.
+        grads = th.autograd.grad(
+            losses.sum(),
+            list(leaves.values()),
+            create_graph=track and second_order,
+            retain_graph=track,
+            allow_unused=True,
+        )
+    adapted = {}
+    for (name, p), g in zip(leaves.items(), grads, strict=True):
+        if adapt is not None and name not in adapt:
+            new = p
+        else:
+            new = p - inner_lr * (th.zeros_like(p) if g is None else g)
+        adapted[name] = new if track else new.detach()
+    return adapted, losses.detach()
+
+
+def adapted_policy(policy: ActorCriticPolicy, params: Params) -> ActorCriticPolicy:
+    """A copy of ``policy`` with one task's adapted ``params`` loaded: ``predict`` works on it as usual."""
+    clone = copy.deepcopy(policy)
+    with th.no_grad():
+        own = dict(clone.named_parameters())
+        for name, value in params.items():
+            if name not in own:
+                raise KeyError(f"{name!r} is not a parameter of the policy; it has {sorted(own)}")
+            own[name].copy_(value.detach())
+    return clone

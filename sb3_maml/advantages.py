@@ -1,0 +1,93 @@
+"""From rollouts to the tensors MAML steps on: baseline values, SB3's GAE, per-task normalisation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline
+from sb3_maml.sampling.base import Rollouts
+
+Baseline = Literal["value", "linear"]
+
+
+@dataclass
+class PhaseBatch:
+    """One phase of a meta-batch (before an inner step, or after the last), task-major tensors (T, N, ...)."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    advantages: th.Tensor  # normalised per task if asked
+    log_probs: th.Tensor  # at collection
+    returns: th.Tensor  # GAE returns: the value network's regression targets
+    rollouts: Rollouts  # the raw arrays and the episode statistics
+
+    @property
+    def policy_loss(self) -> th.Tensor:
+        """Per-task REINFORCE loss of the collecting parameters on this data (T,): the paper's policy loss."""
+        return -(self.log_probs * self.advantages).mean(dim=-1)
+
+
+def make_phase_batch(
+    rollouts: Rollouts,
+    policy: ActorCriticPolicy,
+    baseline: Baseline,
+    gamma: float,
+    gae_lambda: float,
+    normalize_advantage: bool,
+) -> PhaseBatch:
+    """Compute baseline values and GAE advantages for each task's column of ``rollouts``.
+
+    The values come from the policy's value network, or from a linear feature baseline fitted per task to
+    that task's discounted returns. GAE is SB3's ``RolloutBuffer.compute_returns_and_advantage`` with one
+    buffer column per task, so advantages never mix tasks. Nothing is bootstrapped past an episode's end.
+    """
+    n_tasks, n_steps = rollouts.rewards.shape
+    device = policy.device
+    if baseline == "linear":
+        targets = discounted_returns(rollouts.rewards, rollouts.episode_starts, gamma)
+        values = fit_linear_baseline(rollouts.observations, episode_clock(rollouts.episode_starts), targets)
+    else:
+        with th.no_grad():
+            flat_obs = th.as_tensor(rollouts.observations, device=device).reshape(n_tasks * n_steps, -1)
+            if isinstance(policy.observation_space, spaces.Discrete):
+                flat_obs = flat_obs.reshape(-1)
+            values = policy.predict_values(flat_obs).reshape(n_tasks, n_steps).cpu().numpy()
+
+    buffer = RolloutBuffer(
+        n_steps,
+        policy.observation_space,
+        policy.action_space,
+        device=device,
+        gamma=gamma,
+        gae_lambda=gae_lambda,
+        n_envs=n_tasks,
+    )
+    buffer.rewards[:] = rollouts.rewards.T
+    buffer.episode_starts[:] = rollouts.episode_starts.T
+    buffer.values[:] = values.T
+    buffer.full = True
+    buffer.compute_returns_and_advantage(last_values=th.zeros(n_tasks), dones=np.ones(n_tasks))
+
+    advantages = th.as_tensor(buffer.advantages.T.copy(), device=device)
+    if normalize_advantage:
+        advantages = (advantages - advantages.mean(dim=1, keepdim=True)) / (
+            advantages.std(dim=1, keepdim=True) + 1e-8
+        )
+    actions = th.as_tensor(rollouts.actions, device=device)
+    if isinstance(policy.action_space, spaces.Discrete):
+        actions = actions.reshape(n_tasks, n_steps)
+    return PhaseBatch(
+        observations=th.as_tensor(rollouts.observations, device=device),
+        actions=actions,
+        advantages=advantages,
+        log_probs=th.as_tensor(rollouts.log_probs, device=device),
+        returns=th.as_tensor(buffer.returns.T.copy(), device=device),
+        rollouts=rollouts,
+    )

@@ -1,0 +1,527 @@
+"""MAML-TRPO: Model-Agnostic Meta-Learning with a trust-region outer step, as an SB3 OnPolicyAlgorithm."""
+
+from __future__ import annotations
+
+import io
+import pathlib
+import time
+import warnings
+from collections import defaultdict
+from typing import Any, ClassVar, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.common.utils import conjugate_gradient_solver
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.vec_env import VecEnv
+from torch import nn
+
+from ml10_gym.protocol import check_meta_env
+from sb3_maml import adaptation
+from sb3_maml.adaptation import Params
+from sb3_maml.advantages import Baseline, PhaseBatch, make_phase_batch
+from sb3_maml.maml_trpo import trust_region
+from sb3_maml.maml_trpo.env_setup import episode_limit, task_vec_env
+from sb3_maml.maml_trpo.policies import MlpPolicy
+from sb3_maml.sampling import Rollouts, StopCollection, VecEnvSampler
+
+SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
+
+PAPER_POLICY_KWARGS: dict[str, Any] = {
+    "net_arch": {"pi": [100, 100], "vf": [32, 32]},
+    "activation_fn": nn.Tanh,
+}
+"""The paper's networks: (100, 100) tanh Gaussian policy, learned diagonal std; (32, 32) tanh value MLP."""
+
+
+class MAMLTRPO(OnPolicyAlgorithm):
+    """Model-Agnostic Meta-Learning with a TRPO outer update.
+
+    Papers: Finn, Abbeel & Levine, "Model-Agnostic Meta-Learning for Fast Adaptation of Deep Networks"
+    (ICML 2017, https://arxiv.org/abs/1703.03400); Schulman et al., "Trust Region Policy Optimization"
+    (ICML 2015, https://arxiv.org/abs/1502.05477). Defaults follow the ML10 evaluation of Atamuradov
+    ("Evaluating MAML on MetaWorld ML10"): 20 tasks per meta-batch, 10 episodes per task, one inner
+    policy-gradient step of size 0.1, KL bound 0.01.
+
+    One meta-iteration (one ``collect_rollouts`` and one ``train``):
+
+    1. sample ``meta_batch_size`` tasks from the env (``env.unwrapped.sample_tasks``);
+    2. for each, run ``n_steps`` steps with the current policy, then take ``num_inner_steps`` vanilla
+       policy-gradient steps of size ``inner_lr`` (collecting fresh steps with the adapted policy before each
+       further step), then collect ``n_steps`` steps with the adapted policy;
+    3. outer step: maximise the adapted policies' surrogate on the last data, differentiated through the
+       inner steps (second order unless ``first_order``), with the mean KL between the adapted policies
+       before and after the step (summed over action dimensions) at most ``target_kl``: conjugate gradient
+       on Fisher-vector products through the adaptation, then a backtracking line search that keeps the
+       parameters bit-identical when no step is accepted;
+    4. fit the value network to the returns of all the iteration's data (``baseline="value"``).
+
+    ``total_timesteps`` counts every env step, before and after adaptation, as SB3 does: one iteration is
+    ``meta_batch_size * n_steps * (num_inner_steps + 1)`` steps, so the paper's 300 iterations of 20 tasks
+    x 10 episodes x 150 steps x 2 phases are ``total_timesteps=18_000_000``.
+
+    The inner step adapts the policy MLP, the action head and ``log_std`` (``adapt_log_std=False`` keeps
+    ``log_std`` out of it; the outer step always trains it); the value network is never adapted.
+    Episodes cut by the time limit are treated as over, without bootstrapping, as in garage's MAML-TRPO.
+
+    :param policy: the policy model (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass).
+    :param env: a meta-env (its unwrapped env has ``sample_tasks``, ``set_task``, ``get_task``; see
+        ``ml10_gym.protocol``): a registered id, an env, or a VecEnv whose sub-envs are meta-envs. A single
+        env is copied into ``meta_batch_size`` envs, one per task; a VecEnv runs the tasks in waves of its
+        size, which must divide ``meta_batch_size``.
+    :param meta_batch_size: tasks per meta-iteration.
+    :param episodes_per_task: episodes per task and phase; with ``n_steps=None``, ``n_steps`` is this times
+        the env's ``max_episode_steps``.
+    :param n_steps: steps per task and phase. Episodes that end early are followed by new ones, so a task
+        gets more episodes than ``episodes_per_task`` then; the steps per phase stay fixed.
+    :param inner_lr: the inner step size ``alpha``.
+    :param num_inner_steps: inner policy-gradient steps per task.
+    :param first_order: first-order MAML (the inner gradient is held constant in the outer step).
+    :param adapt_log_std: whether the inner step adapts the Gaussian policy's ``log_std``.
+    :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
+    :param cg_max_steps: conjugate-gradient iterations.
+    :param cg_damping: damping added to the Fisher-vector products.
+    :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
+    :param line_search_max_iter: candidate steps of the line search.
+    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration) or ``"linear"``
+        (a linear feature baseline refitted on each task's data, as in the public implementations).
+    :param learning_rate: the value network's Adam learning rate (a float or a schedule).
+    :param n_critic_updates: passes over the iteration's data when fitting the value network.
+    :param batch_size: minibatch size of the value-network fit.
+    :param gamma: discount factor.
+    :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
+    :param normalize_advantage: normalise advantages per task (inner and outer steps).
+    :param use_sde: not supported (must be False); kept for SB3's signature.
+    :param stats_window_size: episodes averaged in ``rollout/`` logs.
+    :param tensorboard_log: tensorboard log directory.
+    :param policy_kwargs: policy keyword arguments, merged over the paper's networks.
+    :param verbose: 0 none, 1 info, 2 debug.
+    :param seed: seed of torch, numpy, the envs and task sampling.
+    :param device: torch device.
+    :param _init_setup_model: build the networks at construction.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+
+    def __init__(
+        self,
+        policy: str | type[ActorCriticPolicy],
+        env: GymEnv | str | None,
+        meta_batch_size: int = 20,
+        episodes_per_task: int = 10,
+        n_steps: int | None = None,
+        inner_lr: float = 0.1,
+        num_inner_steps: int = 1,
+        first_order: bool = False,
+        adapt_log_std: bool = True,
+        target_kl: float = 0.01,
+        cg_max_steps: int = 10,
+        cg_damping: float = 1e-5,
+        line_search_shrinking_factor: float = 0.8,
+        line_search_max_iter: int = 15,
+        baseline: Baseline = "value",
+        learning_rate: float | Schedule = 1e-3,
+        n_critic_updates: int = 5,
+        batch_size: int = 2048,
+        gamma: float = 0.99,
+        gae_lambda: float = 1.0,
+        normalize_advantage: bool = True,
+        use_sde: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ) -> None:
+        _check_hyperparameters(locals())
+        if isinstance(env, str):
+            env = gym.make(env)  # not SB3's maybe_make_env, which asks for rgb_array rendering
+        if env is not None:
+            _check_meta_env(env)
+        super().__init__(
+            policy,
+            env,  # type: ignore[arg-type]  # None when loading without an env
+            learning_rate=learning_rate,
+            n_steps=n_steps or 0,  # resolved from the env's episode limit in _setup_model
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            ent_coef=0.0,
+            vf_coef=0.0,
+            max_grad_norm=0.0,
+            use_sde=False,
+            sde_sample_freq=-1,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs={**PAPER_POLICY_KWARGS, **(policy_kwargs or {})},
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
+        )
+        self.meta_batch_size = meta_batch_size
+        self.episodes_per_task = episodes_per_task
+        self.inner_lr = inner_lr
+        self.num_inner_steps = num_inner_steps
+        self.first_order = first_order
+        self.adapt_log_std = adapt_log_std
+        self.target_kl = target_kl
+        self.cg_max_steps = cg_max_steps
+        self.cg_damping = cg_damping
+        self.line_search_shrinking_factor = line_search_shrinking_factor
+        self.line_search_max_iter = line_search_max_iter
+        self.baseline = baseline
+        self.n_critic_updates = n_critic_updates
+        self.batch_size = batch_size
+        self.normalize_advantage = normalize_advantage
+        self.skipped_updates = 0
+        self._phases: list[PhaseBatch] = []
+        if _init_setup_model:
+            self._setup_model()
+
+    # -- set-up ------------------------------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        if self.env is not None:
+            self.env = task_vec_env(self.env, self.meta_batch_size)
+            self.n_envs = self.env.num_envs
+            if not self.n_steps:
+                self.n_steps = self.episodes_per_task * episode_limit(self.env)
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(  # type: ignore[assignment]
+            self.observation_space, self.action_space, self.lr_schedule, use_sde=False, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        adaptation.check_policy(self.policy)
+        self._actor_names = adaptation.actor_parameter_names(self.policy)
+        self._adapted_names = [n for n in self._actor_names if self.adapt_log_std or n != "log_std"]
+        self._sampler = VecEnvSampler(self.env, self.policy) if self.env is not None else None
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_sampler", "_phases"]
+
+    @classmethod
+    def load(
+        cls: type[SelfMAMLTRPO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | str | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMAMLTRPO:
+        """Load a model, as SB3's ``load``; ``env`` may also be a registered id, as in the constructor."""
+        if isinstance(env, str):
+            env = gym.make(env)
+        if env is not None:
+            _check_meta_env(env)
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+
+    # -- sampling ----------------------------------------------------------------------------------------
+    def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
+        """Draw tasks from the training env (its first sub-env's ``sample_tasks``)."""
+        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+        return self.env.env_method("sample_tasks", n_tasks or self.meta_batch_size, indices=[0])[0]
+
+    def collect_rollouts(
+        self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer | None, n_rollout_steps: int
+    ) -> bool:
+        """Collect one meta-batch: pre-adaptation data, inner steps, post-adaptation data.
+
+        MAML keeps one buffer per phase (``self._phases``) instead of SB3's single ``rollout_buffer``.
+        :return: False if a callback stopped training.
+        """
+        assert self._sampler is not None
+        start = time.perf_counter()
+        tasks = self.sample_tasks()
+        params = adaptation.batch_parameters(
+            adaptation.actor_parameters(self.policy, self._actor_names), len(tasks)
+        )
+        self._phases = []
+        for phase in range(self.num_inner_steps + 1):
+            callback.on_rollout_start()
+            try:
+                rollouts = self._sampler.collect(tasks, params, n_rollout_steps, self._step_hook(callback))
+            except StopCollection:
+                return False
+            finally:
+                callback.on_rollout_end()
+            self._phases.append(self._phase_batch(rollouts))
+            if phase < self.num_inner_steps:
+                params = self._inner_step(params, self._phases[-1])
+        self._record_meta_statistics()
+        self.logger.record("time/sample_s", time.perf_counter() - start)
+        return True
+
+    def _step_hook(self, callback: BaseCallback) -> Any:
+        def on_step(n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+            self.num_timesteps += n_envs
+            self._update_info_buffer(infos, dones)
+            callback.update_locals({"infos": infos, "dones": dones, "n_envs": n_envs})
+            return bool(callback.on_step())
+
+        return on_step
+
+    def _phase_batch(self, rollouts: Rollouts) -> PhaseBatch:
+        return make_phase_batch(
+            rollouts, self.policy, self.baseline, self.gamma, self.gae_lambda, self.normalize_advantage
+        )
+
+    def _inner_step(self, params: Params, phase: PhaseBatch, second_order: bool = False) -> Params:
+        adapted, _ = adaptation.inner_step(
+            self.policy,
+            params,
+            phase.observations,
+            phase.actions,
+            phase.advantages,
+            self.inner_lr,
+            second_order=second_order,
+            adapt=self._adapted_names,
+        )
+        return adapted
+
+    # -- public adaptation -------------------------------------------------------------------------------
+    def adapt(self, rollouts: Rollouts, params: Params | None = None) -> Params:
+        """One inner step per task on ``rollouts`` (collected with ``params``, default: the current policy).
+
+        :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`.
+        """
+        if params is None:
+            params = adaptation.batch_parameters(
+                adaptation.actor_parameters(self.policy, self._actor_names), rollouts.n_tasks
+            )
+        return self._inner_step(params, self._phase_batch(rollouts))
+
+    def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
+        """A copy of the policy with one task's adapted parameters: ``predict`` works on it as usual."""
+        return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
+
+    # -- outer step --------------------------------------------------------------------------------------
+    def train(self) -> None:
+        """The outer TRPO step on the post-adaptation data, then the value-network fit."""
+        if not self._phases:
+            raise RuntimeError("train() needs a meta-batch: call collect_rollouts() (or learn()) first")
+        start = time.perf_counter()
+        self.policy.set_training_mode(True)
+        own = dict(self.policy.named_parameters())
+        actor_params = [own[name] for name in self._actor_names]
+        theta_old = trust_region.flatten([p.detach() for p in actor_params])
+        post = self._phases[-1]
+
+        def adapted(theta: th.Tensor) -> Params:
+            params = dict(zip(self._actor_names, trust_region.unflatten(theta, actor_params), strict=True))
+            batched = adaptation.batch_parameters(params, post.observations.shape[0])
+            for phase in self._phases[:-1]:
+                batched = self._inner_step(batched, phase, second_order=not self.first_order)
+            return batched
+
+        with th.no_grad():
+            old_dist = adaptation.distribution(self.policy, adapted(theta_old), post.observations)
+            old_log_prob = adaptation.log_prob(old_dist, post.actions)
+
+        def surrogate_and_kl(theta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+            dist = adaptation.distribution(self.policy, adapted(theta), post.observations)
+            ratio = th.exp(adaptation.log_prob(dist, post.actions) - old_log_prob)
+            return (ratio * post.advantages).mean(), adaptation.kl_per_sample(old_dist, dist).mean()
+
+        theta = theta_old.clone().requires_grad_(True)
+        surrogate, kl = surrogate_and_kl(theta)
+        gradient = trust_region.flat_gradient(surrogate, [theta], retain_graph=True)
+        fisher_product = trust_region.fisher_vector_product(kl, [theta], self.cg_damping)
+        direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=self.cg_max_steps)
+        accepted, steps, improvement, new_kl = False, 0, 0.0, 0.0
+        reason = ""
+        if not bool(th.isfinite(direction).all()):
+            reason = "non-finite search direction (non-finite gradient or Fisher-vector product)"
+        else:
+            try:
+                step_size = trust_region.max_step_size(direction, fisher_product(direction), self.target_kl)
+            except FloatingPointError as error:
+                reason = str(error)
+        if not reason:
+
+            def evaluate(candidate: th.Tensor) -> tuple[float, float]:
+                with th.no_grad():
+                    new_surrogate, new_kl = surrogate_and_kl(candidate)
+                return float(new_surrogate), float(new_kl)
+
+            result = trust_region.backtracking_line_search(
+                evaluate,
+                theta_old,
+                step_size * direction,
+                surrogate.item(),
+                self.target_kl,
+                self.line_search_shrinking_factor,
+                self.line_search_max_iter,
+            )
+            accepted, steps, new_kl = result.accepted, result.steps, result.kl
+            if accepted:
+                improvement = result.surrogate - surrogate.item()
+                with th.no_grad():
+                    for param, value in zip(
+                        actor_params, trust_region.unflatten(result.params, actor_params), strict=True
+                    ):
+                        param.copy_(value)
+        else:
+            self.skipped_updates += 1
+            warnings.warn(
+                f"MAML-TRPO skipped an outer step, parameters unchanged: {reason}",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
+        self._n_updates += 1
+        self.logger.record("train/kl", new_kl)
+        self.logger.record("train/surrogate_improvement", improvement)
+        self.logger.record("train/line_search_steps", steps)
+        self.logger.record("train/line_search_success", float(accepted))
+        self.logger.record("train/skipped_updates", self.skipped_updates)
+        if self.baseline == "value":
+            self.logger.record("train/value_loss", value_loss)
+        if isinstance(self.policy.action_dist, adaptation.DiagGaussianDistribution):
+            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("time/optimize_s", time.perf_counter() - start)
+        self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
+
+    def _fit_value_function(self) -> float:
+        """Regress the value network on the returns of every phase of the iteration (Adam, minibatches)."""
+        self._update_learning_rate(self.policy.optimizer)
+        obs = th.cat([p.observations.reshape(-1, *p.observations.shape[2:]) for p in self._phases])
+        returns = th.cat([p.returns.reshape(-1) for p in self._phases])
+        losses = []
+        for _ in range(self.n_critic_updates):
+            for batch in th.randperm(len(returns), device=returns.device).split(self.batch_size):
+                loss = nn.functional.mse_loss(
+                    self.policy.predict_values(obs[batch]).flatten(), returns[batch]
+                )
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                for name, param in self.policy.named_parameters():
+                    if name in self._actor_names:  # the actor moves only by the trust-region step
+                        param.grad = None
+                self.policy.optimizer.step()
+                losses.append(loss.item())
+        return float(np.mean(losses)) if losses else float("nan")
+
+    # -- logging and the learning loop -------------------------------------------------------------------
+    def _record_meta_statistics(self) -> None:
+        """The paper's curves: returns, successes and policy losses before and after adaptation."""
+        first, last = self._phases[0], self._phases[-1]
+        for label, phase in (("pre_adapt", first), ("post_adapt", last)):
+            rollouts = phase.rollouts
+            self.logger.record(
+                f"meta/{label}_return", safe_mean([r for task in rollouts.episode_returns for r in task])
+            )
+            self.logger.record(
+                f"meta/{label}_success", safe_mean([s for task in rollouts.episode_successes for s in task])
+            )
+            self.logger.record(f"meta/{label}_loss", float(phase.policy_loss.mean()))
+        by_family: dict[str, list[float]] = defaultdict(list)
+        for name, successes in zip(last.rollouts.task_names, last.rollouts.episode_successes, strict=True):
+            if name is not None:
+                by_family[name].extend(successes)
+        for name, successes in sorted(by_family.items()):
+            self.logger.record(f"meta/post_adapt_success/{name}", safe_mean(successes))
+
+    def learn(
+        self: SelfMAMLTRPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "MAMLTRPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfMAMLTRPO:
+        """Meta-train until ``total_timesteps`` env steps (pre- and post-adaptation) have been taken.
+
+        Logs are dumped after each iteration's outer step, so every row holds one whole meta-iteration.
+        """
+        iteration = 0
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        assert self.env is not None
+        while self.num_timesteps < total_timesteps:
+            if not self.collect_rollouts(self.env, callback, None, self.n_steps):
+                break
+            iteration += 1
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            self.train()
+            if log_interval is not None and iteration % log_interval == 0:
+                self.dump_logs(iteration)
+        callback.on_training_end()
+        return self
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Env steps of one meta-iteration: ``meta_batch_size * n_steps * (num_inner_steps + 1)``."""
+        return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)
+
+
+def _check_meta_env(env: Any) -> None:
+    if isinstance(env, VecEnv):
+        missing = [m for m in ("sample_tasks", "set_task", "get_task") if not env.has_attr(m)]
+        if missing:
+            raise TypeError(
+                f"the VecEnv's sub-envs are not meta-environments: they lack {', '.join(missing)}"
+            )
+    else:
+        check_meta_env(env)
+
+
+def _check_hyperparameters(args: dict[str, Any]) -> None:
+    """Refuse out-of-range hyperparameters before anything is built, saying what is allowed."""
+    positive_ints = (
+        "meta_batch_size",
+        "episodes_per_task",
+        "num_inner_steps",
+        "cg_max_steps",
+        "line_search_max_iter",
+        "batch_size",
+    )
+    for name in positive_ints:
+        value = args[name]
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if args["n_steps"] is not None and (
+        not isinstance(args["n_steps"], (int, np.integer)) or args["n_steps"] < 1
+    ):
+        raise ValueError(
+            f"n_steps must be None (from the env's episode limit) or an integer >= 1, got {args['n_steps']!r}"
+        )
+    if (
+        isinstance(args["n_critic_updates"], bool)
+        or not isinstance(args["n_critic_updates"], (int, np.integer))
+        or args["n_critic_updates"] < 0
+    ):
+        raise ValueError(f"n_critic_updates must be an integer >= 0, got {args['n_critic_updates']!r}")
+    for name in ("inner_lr", "target_kl"):
+        if not (isinstance(args[name], (int, float)) and np.isfinite(args[name]) and args[name] > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {args[name]!r}")
+    if not (isinstance(args["cg_damping"], (int, float)) and args["cg_damping"] >= 0):
+        raise ValueError(f"cg_damping must be a number >= 0, got {args['cg_damping']!r}")
+    if not 0 < args["line_search_shrinking_factor"] < 1:
+        raise ValueError(
+            f"line_search_shrinking_factor must be in (0, 1), got {args['line_search_shrinking_factor']!r}"
+        )
+    for name in ("gamma", "gae_lambda"):
+        if not 0 <= args[name] <= 1:
+            raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
+    if args["baseline"] not in ("value", "linear"):
+        raise ValueError(f"baseline must be 'value' or 'linear', got {args['baseline']!r}")
+    if args["use_sde"]:
+        raise ValueError(
+            "use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy"
+        )

@@ -1,0 +1,104 @@
+"""The in-process sampler: tasks in waves over the columns of an SB3 VecEnv, the policy batched over tasks."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_maml import adaptation
+from sb3_maml.adaptation import Params
+from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
+
+
+class VecEnvSampler:
+    """Collects a meta-batch on a VecEnv: column j of wave w runs task ``w * num_envs + j``.
+
+    Each step evaluates every column's policy in one vmapped call, with that column's task parameters.
+
+    :param env: a VecEnv whose sub-envs follow the meta-env protocol; the meta-batch size must be a
+        multiple of ``env.num_envs``.
+    :param policy: the SB3 policy whose architecture the parameters fill.
+    """
+
+    def __init__(self, env: VecEnv, policy: ActorCriticPolicy) -> None:
+        self.env = env
+        self.policy = policy
+
+    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook) -> Rollouts:
+        n_tasks, n_envs = len(tasks), self.env.num_envs
+        if n_tasks % n_envs:
+            raise ValueError(f"{n_tasks} tasks do not fill whole waves of the VecEnv's {n_envs} envs")
+        obs_shape = self.env.observation_space.shape or ()
+        action_shape = (
+            (1,) if isinstance(self.env.action_space, spaces.Discrete) else self.env.action_space.shape
+        )
+        out = Rollouts(
+            observations=np.zeros((n_tasks, n_steps, *obs_shape), dtype=np.float32),
+            actions=np.zeros((n_tasks, n_steps, *(action_shape or ())), dtype=np.float32),
+            rewards=np.zeros((n_tasks, n_steps), dtype=np.float32),
+            episode_starts=np.zeros((n_tasks, n_steps), dtype=np.float32),
+            log_probs=np.zeros((n_tasks, n_steps), dtype=np.float32),
+            episode_returns=[[] for _ in tasks],
+            episode_successes=[[] for _ in tasks],
+            task_names=[None for _ in tasks],
+        )
+        for first in range(0, n_tasks, n_envs):
+            columns = slice(first, first + n_envs)
+            self._collect_wave(
+                tasks[columns], {k: v[columns] for k, v in params.items()}, n_steps, on_step, out, first
+            )
+        return out
+
+    def _collect_wave(
+        self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, out: Rollouts, first: int
+    ) -> None:
+        env, n_envs = self.env, self.env.num_envs
+        for j, task in enumerate(tasks):
+            env.env_method("set_task", task, indices=[j])
+        obs = env.reset()  # the tasks take effect at this reset
+        episode_start = np.ones(n_envs, dtype=np.float32)
+        running_return = np.zeros(n_envs)
+        running_success = np.zeros(n_envs)
+        discrete = isinstance(env.action_space, spaces.Discrete)
+        for step in range(n_steps):
+            with th.no_grad():
+                obs_tensor = th.as_tensor(obs, device=self.policy.device).unsqueeze(1)  # (envs, 1, *obs)
+                dist = adaptation.distribution(self.policy, params, obs_tensor)
+                actions = dist.distribution.sample()
+                log_probs = adaptation.log_prob(dist, actions)
+            actions_np = actions.squeeze(1).cpu().numpy()
+            if isinstance(env.action_space, spaces.Box):
+                env_actions = np.clip(actions_np, env.action_space.low, env.action_space.high)
+            else:
+                env_actions = actions_np.reshape(n_envs).astype(np.int64)
+            new_obs, rewards, dones, infos = env.step(env_actions)
+
+            rows = slice(first, first + n_envs)
+            out.observations[rows, step] = obs
+            out.actions[rows, step] = actions_np.reshape(n_envs, -1) if discrete else actions_np
+            out.rewards[rows, step] = rewards
+            out.episode_starts[rows, step] = episode_start
+            out.log_probs[rows, step] = log_probs.squeeze(1).cpu().numpy()
+
+            running_return += rewards
+            for j, info in enumerate(infos):
+                running_success[j] = max(running_success[j], float(info.get("success", 0.0)))
+                if out.task_names[first + j] is None and "task_name" in info:
+                    out.task_names[first + j] = str(info["task_name"])
+                if dones[j]:
+                    out.episode_returns[first + j].append(float(running_return[j]))
+                    out.episode_successes[first + j].append(float(info.get("is_success", running_success[j])))
+                    running_return[j] = running_success[j] = 0.0
+            episode_start = dones.astype(np.float32)
+            obs = new_obs
+            if not on_step(n_envs, infos, dones):
+                raise StopCollection
+
+    def close(self) -> None:
+        self.env.close()

@@ -41,7 +41,10 @@ class PointNavEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         return [(float(x), float(y)) for x, y in goals]
 
     def set_task(self, task: tuple[float, float]) -> None:
-        goal = np.asarray(task, dtype=np.float64)
+        try:
+            goal = np.asarray(task, dtype=np.float64)
+        except (TypeError, ValueError):
+            goal = np.full(1, np.nan)
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f"a point-navigation task is a finite (x, y) goal, got {task!r}")
         self._goal = (float(goal[0]), float(goal[1]))
@@ -57,8 +60,9 @@ class PointNavEnv(gym.Env[npt.NDArray[np.float32], npt.NDArray[np.float32]]):
         super().reset(seed=seed)
         if options and "task" in options:
             self.set_task(options["task"])
-        if self._goal is None:
-            self._goal = self.sample_tasks(1)[0]
+        if self._goal is None:  # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
+            x, y = np.random.default_rng(seed).uniform(GOAL_LOW, GOAL_HIGH, size=2)
+            self._goal = (float(x), float(y))
         self._position = np.zeros(2)
         return self._position.astype(np.float32), {"task_name": "point-nav"}
 

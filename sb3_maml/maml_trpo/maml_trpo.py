@@ -7,6 +7,7 @@ import pathlib
 import time
 import warnings
 from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -301,6 +302,39 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 adaptation.actor_parameters(self.policy, self._actor_names), rollouts.n_tasks
             )
         return self._inner_step(params, self._phase_batch(rollouts))
+
+    def adaptation_rollouts(
+        self, tasks: Sequence[Any], env: GymEnv | str | None = None, num_steps: int | None = None
+    ) -> tuple[list[Rollouts], Params]:
+        """Adapt to ``tasks`` as in training, without training: collect, step, collect again, ...
+
+        Nothing is counted in ``num_timesteps`` and no callback runs: this is for evaluation.
+
+        :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
+        :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
+        :param num_steps: inner steps (default ``num_inner_steps``).
+        :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them), and the
+            final adapted parameters, batched over the tasks.
+        """
+        sampler = (
+            self._sampler if env is None else VecEnvSampler(self._task_env(env, len(tasks)), self.policy)
+        )
+        assert sampler is not None, "the model has no env; pass env="
+        params = adaptation.batch_parameters(
+            adaptation.actor_parameters(self.policy, self._actor_names), len(tasks)
+        )
+        phases = []
+        for _ in range(self.num_inner_steps if num_steps is None else num_steps):
+            phases.append(sampler.collect(tasks, params, self.n_steps, lambda *_: True))
+            params = self.adapt(phases[-1], params)
+        phases.append(sampler.collect(tasks, params, self.n_steps, lambda *_: True))
+        return phases, params
+
+    def _task_env(self, env: GymEnv | str, n_tasks: int) -> VecEnv:
+        if isinstance(env, str):
+            env = gym.make(env)
+        _check_meta_env(env)
+        return task_vec_env(self._wrap_env(env, self.verbose), n_tasks)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
         """A copy of the policy with one task's adapted parameters: ``predict`` works on it as usual."""

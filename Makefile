@@ -1,4 +1,4 @@
-# The two README commands: `make run` (the main job) and `make test` (lint, types, test suite).
+# The two README commands: `make run` (the main job: the paper's experiment) and `make test`.
 # Both create .venv on first use. torch==2.13.0 is installed first: on these machines it is a CPU
 # build on local disk, while letting pip resolve `torch` freely can pull a CUDA build of several GB.
 
@@ -6,7 +6,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install run test lint
+.PHONY: install run smoke random test lint
 
 install: $(VENV)/.installed
 
@@ -18,6 +18,12 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: install
+	$(BIN)/ml10-maml reproduce --out runs/paper
+
+smoke: install
+	$(BIN)/ml10-maml reproduce --out runs/smoke --smoke
+
+random: install
 	$(BIN)/python examples/random_policy_ml10.py
 
 lint: install

@@ -19,9 +19,7 @@ import statistics
 import subprocess
 import sys
 
-SETUP = (
-    "import time, gymnasium as gym, metaworld, ml10_gym\nfrom metaworld.env_dict import ALL_V3_ENVIRONMENTS\n"
-)
+SETUP = "import time, gymnasium as gym, metaworld, ml10_gym\nfrom metaworld.env_dict import ALL_V3_ENVIRONMENTS\n"
 CASES = {
     "ml10_gym": "env = gym.make('ML10-{family}-v0')\nenv.reset(seed=0)\n",
     "metaworld.ML10": (
@@ -55,13 +53,9 @@ def measure(case: str, family: str) -> tuple[float, float]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--family", default="door-close", help="ML10 family to make (default door-close)")
-    parser.add_argument(
-        "--repeats", type=int, default=3, help="fresh processes per case; the median is shown"
-    )
+    parser.add_argument("--repeats", type=int, default=3, help="fresh processes per case; the median is shown")
     args = parser.parse_args()
     results = {}
     for case in CASES:  # interleaved repeats would be fairer still, but one case runs ~10 s

@@ -18,9 +18,7 @@ from sb3_maml import MAMLTRPO
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="ML10-train-v0", help="meta-env id (default ML10-train-v0)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1: one core)")
     parser.add_argument("--first-order", action="store_true", help="time first-order MAML instead")

@@ -39,9 +39,7 @@ def evaluate_random(env_id: str, episodes: int, seed: int) -> tuple[float, float
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=5, help="episodes (one sampled task each) per family")
     parser.add_argument("--seed", type=int, default=0, help="seed of task sampling and actions")
     args = parser.parse_args()

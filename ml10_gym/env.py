@@ -89,14 +89,8 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     ) -> None:
         self.families = resolve_families(families)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
-            )
-        if (
-            isinstance(benchmark_seed, bool)
-            or not isinstance(benchmark_seed, (int, np.integer))
-            or benchmark_seed < 0
-        ):
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if isinstance(benchmark_seed, bool) or not isinstance(benchmark_seed, (int, np.integer)) or benchmark_seed < 0:
             raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
         self.benchmark_seed = int(benchmark_seed)
         self.terminate_on_success = bool(terminate_on_success)
@@ -129,9 +123,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             task = task_from_metaworld(task, self.benchmark_seed)
         family = check_family(task.family)
         if family not in self.families:
-            raise ValueError(
-                f"task of family {family!r} cannot be set on an env of families {list(self.families)}"
-            )
+            raise ValueError(f"task of family {family!r} cannot be set on an env of families {list(self.families)}")
         self._task = task  # the running episode, if any, keeps its task until the next reset
 
     def get_task(self) -> ML10Task:
@@ -165,9 +157,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         if self._active is None:
             raise RuntimeError("ML10MetaEnv.step() called before reset(); call reset() after making the env")
         if self._episode_over:
-            raise RuntimeError(
-                "the episode is over (terminated or truncated); call reset() before stepping again"
-            )
+            raise RuntimeError("the episode is over (terminated or truncated); call reset() before stepping again")
         action = np.asarray(action)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")

@@ -151,9 +151,7 @@ def get_task(family: str, goal_index: int, benchmark_seed: int = 0) -> ML10Task:
 def all_tasks(families: str | Iterable[str], benchmark_seed: int = 0) -> list[ML10Task]:
     """Every task (50 per family) of the given families, in Metaworld's order."""
     return [
-        get_task(family, i, benchmark_seed)
-        for family in resolve_families(families)
-        for i in range(GOALS_PER_FAMILY)
+        get_task(family, i, benchmark_seed) for family in resolve_families(families) for i in range(GOALS_PER_FAMILY)
     ]
 
 
@@ -190,11 +188,7 @@ def goal_variations(family: str, benchmark_seed: int = 0) -> npt.NDArray[np.floa
 
 
 def _check_seed(benchmark_seed: int) -> int:
-    if (
-        isinstance(benchmark_seed, bool)
-        or not isinstance(benchmark_seed, (int, np.integer))
-        or benchmark_seed < 0
-    ):
+    if isinstance(benchmark_seed, bool) or not isinstance(benchmark_seed, (int, np.integer)) or benchmark_seed < 0:
         raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
     return int(benchmark_seed)
 
@@ -242,9 +236,7 @@ def load_goal_table(path: Path) -> dict[str, npt.NDArray[np.float64]]:
     missing = set(ALL_TASKS) - set(table)
     bad = [f for f, a in table.items() if a.ndim != 2 or len(a) != GOALS_PER_FAMILY]
     if missing or bad:
-        raise ValueError(
-            f"goal table {path} is damaged (missing {sorted(missing)}, bad shape {bad}); delete it"
-        )
+        raise ValueError(f"goal table {path} is damaged (missing {sorted(missing)}, bad shape {bad}); delete it")
     return table
 
 

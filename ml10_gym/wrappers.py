@@ -34,16 +34,13 @@ class EpisodeSuccess(gym.Wrapper, gym.utils.RecordConstructorArgs):
         limit = episode_limit(env)
         if limit is not None and not 1 <= limit <= MAX_EPISODE_STEPS:
             raise ValueError(
-                f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), "
-                f"got {limit}"
+                f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), got {limit}"
             )
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
         self._succeeded = False
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         self._succeeded = False
         return self.env.reset(seed=seed, options=options)
 

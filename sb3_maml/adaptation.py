@@ -54,9 +54,7 @@ class _ActorOutput(nn.Module):
 def check_policy(policy: ActorCriticPolicy) -> None:
     """Refuse policies the functional inner step cannot handle, saying what is supported."""
     if not isinstance(policy, ActorCriticPolicy):
-        raise TypeError(
-            f"MAML needs an SB3 ActorCriticPolicy (e.g. 'MlpPolicy'), got {type(policy).__name__}"
-        )
+        raise TypeError(f"MAML needs an SB3 ActorCriticPolicy (e.g. 'MlpPolicy'), got {type(policy).__name__}")
     if not isinstance(policy.action_dist, SUPPORTED_DISTRIBUTIONS):
         raise ValueError(
             f"MAML supports Box (diagonal Gaussian) and Discrete (categorical) actions; the policy's "
@@ -173,10 +171,7 @@ def inner_step(
     """
     track = any(p.requires_grad for p in batched_params.values())
     with th.enable_grad():
-        leaves = {
-            name: p if p.requires_grad else p.detach().requires_grad_(True)
-            for name, p in batched_params.items()
-        }
+        leaves = {name: p if p.requires_grad else p.detach().requires_grad_(True) for name, p in batched_params.items()}
         dist = distribution(policy, leaves, obs)
         losses = policy_gradient_loss(log_prob(dist, actions), advantages)
         # Each task's loss depends only on its own slice, so one backward pass gives every task's gradient.
@@ -189,10 +184,8 @@ def inner_step(
         )
     adapted = {}
     for (name, p), g in zip(leaves.items(), grads, strict=True):
-        if adapt is not None and name not in adapt:
-            new = p
-        else:
-            new = p - inner_lr * (th.zeros_like(p) if g is None else g)
+        frozen = adapt is not None and name not in adapt
+        new = p if frozen else p - inner_lr * (th.zeros_like(p) if g is None else g)
         adapted[name] = new if track else new.detach()
     return adapted, losses.detach()
 

@@ -77,9 +77,7 @@ def make_phase_batch(
 
     advantages = th.as_tensor(buffer.advantages.T.copy(), device=device)
     if normalize_advantage:
-        advantages = (advantages - advantages.mean(dim=1, keepdim=True)) / (
-            advantages.std(dim=1, keepdim=True) + 1e-8
-        )
+        advantages = (advantages - advantages.mean(dim=1, keepdim=True)) / (advantages.std(dim=1, keepdim=True) + 1e-8)
     actions = th.as_tensor(rollouts.actions, device=device)
     if isinstance(policy.action_space, spaces.Discrete):
         actions = actions.reshape(n_tasks, n_steps)

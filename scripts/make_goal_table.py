@@ -15,12 +15,8 @@ from ml10_gym import tasks
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument(
-        "--seed", type=int, default=0, help="benchmark seed passed to metaworld.ML10 (default 0)"
-    )
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seed", type=int, default=0, help="benchmark seed passed to metaworld.ML10 (default 0)")
     args = parser.parse_args()
     path = Path(tasks.__file__).with_name("data") / tasks._table_filename(args.seed)
     tasks.write_goal_table(tasks.generate_goal_table(args.seed), path)

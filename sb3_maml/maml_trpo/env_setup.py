@@ -9,6 +9,8 @@ import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from ml10_gym.protocol import META_ENV_METHODS, check_meta_env
+
 
 def clone_env(env: gym.Env) -> gym.Env:
     """A fresh copy of ``env``: remade from its spec when it has a usable one, else a deep copy."""
@@ -37,6 +39,29 @@ def task_vec_env(env: VecEnv, meta_batch_size: int) -> VecEnv:
             "(tasks run in waves of num_envs)"
         )
     return env
+
+
+def prepare_task_env(env: gym.Env | VecEnv | str, n_tasks: int) -> VecEnv:
+    """A VecEnv of task columns for ``n_tasks`` tasks from an id, an env or a VecEnv of meta-envs.
+
+    :raises TypeError: if the env does not follow the meta-env protocol, naming the missing methods.
+    """
+    if isinstance(env, str):
+        env = gym.make(env)
+    check_task_env(env)
+    if not isinstance(env, VecEnv):
+        env = DummyVecEnv([_returns(Monitor(env))])
+    return task_vec_env(env, n_tasks)
+
+
+def check_task_env(env: gym.Env | VecEnv) -> None:
+    """Raise TypeError naming what is missing if ``env`` (or a VecEnv's sub-envs) is not a meta-env."""
+    if isinstance(env, VecEnv):
+        missing = [m for m in META_ENV_METHODS if not env.has_attr(m)]
+        if missing:
+            raise TypeError(f"the VecEnv's sub-envs are not meta-environments: they lack {', '.join(missing)}")
+    else:
+        check_meta_env(env)
 
 
 def _returns(env: gym.Env) -> Any:

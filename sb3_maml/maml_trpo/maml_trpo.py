@@ -24,12 +24,11 @@ from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import VecEnv
 from torch import nn
 
-from ml10_gym.protocol import check_meta_env
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, make_phase_batch
 from sb3_maml.maml_trpo import trust_region
-from sb3_maml.maml_trpo.env_setup import episode_limit, task_vec_env
+from sb3_maml.maml_trpo.env_setup import check_task_env, episode_limit, prepare_task_env, task_vec_env
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.sampling import Rollouts, StopCollection, VecEnvSampler
 
@@ -147,7 +146,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if isinstance(env, str):
             env = gym.make(env)  # not SB3's maybe_make_env, which asks for rgb_array rendering
         if env is not None:
-            _check_meta_env(env)
+            check_task_env(env)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]  # None when loading without an env
@@ -225,7 +224,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if isinstance(env, str):
             env = gym.make(env)
         if env is not None:
-            _check_meta_env(env)
+            check_task_env(env)
         return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     # -- sampling ----------------------------------------------------------------------------------------
@@ -245,9 +244,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         assert self._sampler is not None
         start = time.perf_counter()
         tasks = self.sample_tasks()
-        params = adaptation.batch_parameters(
-            adaptation.actor_parameters(self.policy, self._actor_names), len(tasks)
-        )
+        params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
         self._phases = []
         for phase in range(self.num_inner_steps + 1):
             callback.on_rollout_start()
@@ -304,7 +301,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return self._inner_step(params, self._phase_batch(rollouts))
 
     def adaptation_rollouts(
-        self, tasks: Sequence[Any], env: GymEnv | str | None = None, num_steps: int | None = None
+        self,
+        tasks: Sequence[Any],
+        env: GymEnv | str | None = None,
+        num_steps: int | None = None,
+        n_steps: int | None = None,
     ) -> tuple[list[Rollouts], Params]:
         """Adapt to ``tasks`` as in training, without training: collect, step, collect again, ...
 
@@ -313,28 +314,20 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
         :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
         :param num_steps: inner steps (default ``num_inner_steps``).
+        :param n_steps: steps per task and phase (default: the model's ``n_steps``).
         :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them), and the
             final adapted parameters, batched over the tasks.
         """
-        sampler = (
-            self._sampler if env is None else VecEnvSampler(self._task_env(env, len(tasks)), self.policy)
-        )
+        sampler = self._sampler if env is None else VecEnvSampler(prepare_task_env(env, len(tasks)), self.policy)
         assert sampler is not None, "the model has no env; pass env="
-        params = adaptation.batch_parameters(
-            adaptation.actor_parameters(self.policy, self._actor_names), len(tasks)
-        )
+        params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
+        steps = n_steps or self.n_steps
         phases = []
         for _ in range(self.num_inner_steps if num_steps is None else num_steps):
-            phases.append(sampler.collect(tasks, params, self.n_steps, lambda *_: True))
+            phases.append(sampler.collect(tasks, params, steps, lambda *_: True))
             params = self.adapt(phases[-1], params)
-        phases.append(sampler.collect(tasks, params, self.n_steps, lambda *_: True))
+        phases.append(sampler.collect(tasks, params, steps, lambda *_: True))
         return phases, params
-
-    def _task_env(self, env: GymEnv | str, n_tasks: int) -> VecEnv:
-        if isinstance(env, str):
-            env = gym.make(env)
-        _check_meta_env(env)
-        return task_vec_env(self._wrap_env(env, self.verbose), n_tasks)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
         """A copy of the policy with one task's adapted parameters: ``predict`` works on it as usual."""
@@ -436,9 +429,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         losses = []
         for _ in range(self.n_critic_updates):
             for batch in th.randperm(len(returns), device=returns.device).split(self.batch_size):
-                loss = nn.functional.mse_loss(
-                    self.policy.predict_values(obs[batch]).flatten(), returns[batch]
-                )
+                loss = nn.functional.mse_loss(self.policy.predict_values(obs[batch]).flatten(), returns[batch])
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 for name, param in self.policy.named_parameters():
@@ -504,17 +495,6 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)
 
 
-def _check_meta_env(env: Any) -> None:
-    if isinstance(env, VecEnv):
-        missing = [m for m in ("sample_tasks", "set_task", "get_task") if not env.has_attr(m)]
-        if missing:
-            raise TypeError(
-                f"the VecEnv's sub-envs are not meta-environments: they lack {', '.join(missing)}"
-            )
-    else:
-        check_meta_env(env)
-
-
 def _check_hyperparameters(args: dict[str, Any]) -> None:
     """Refuse out-of-range hyperparameters before anything is built, saying what is allowed."""
     positive_ints = (
@@ -529,9 +509,7 @@ def _check_hyperparameters(args: dict[str, Any]) -> None:
         value = args[name]
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    if args["n_steps"] is not None and (
-        not isinstance(args["n_steps"], (int, np.integer)) or args["n_steps"] < 1
-    ):
+    if args["n_steps"] is not None and (not isinstance(args["n_steps"], (int, np.integer)) or args["n_steps"] < 1):
         raise ValueError(
             f"n_steps must be None (from the env's episode limit) or an integer >= 1, got {args['n_steps']!r}"
         )
@@ -556,6 +534,4 @@ def _check_hyperparameters(args: dict[str, Any]) -> None:
     if args["baseline"] not in ("value", "linear"):
         raise ValueError(f"baseline must be 'value' or 'linear', got {args['baseline']!r}")
     if args["use_sde"]:
-        raise ValueError(
-            "use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy"
-        )
+        raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")

@@ -28,9 +28,7 @@ def flat_gradient(
     grads = th.autograd.grad(
         output, list(inputs), create_graph=create_graph, retain_graph=retain_graph, allow_unused=True
     )
-    return th.cat(
-        [(th.zeros_like(x) if g is None else g).reshape(-1) for x, g in zip(inputs, grads, strict=True)]
-    )
+    return th.cat([(th.zeros_like(x) if g is None else g).reshape(-1) for x, g in zip(inputs, grads, strict=True)])
 
 
 def flatten(tensors: Sequence[th.Tensor]) -> th.Tensor:
@@ -70,9 +68,7 @@ def max_step_size(direction: th.Tensor, fisher_direction: th.Tensor, max_kl: flo
     """The step length ``beta`` for which the quadratic KL model ``beta^2 s^T F s / 2`` equals ``max_kl``."""
     curvature = float(direction @ fisher_direction)
     if not curvature > 0:
-        raise FloatingPointError(
-            f"non-positive curvature s^T F s = {curvature}; the Fisher system is degenerate"
-        )
+        raise FloatingPointError(f"non-positive curvature s^T F s = {curvature}; the Fisher system is degenerate")
     return (2.0 * max_kl / curvature) ** 0.5
 
 

@@ -35,9 +35,7 @@ class VecEnvSampler:
         if n_tasks % n_envs:
             raise ValueError(f"{n_tasks} tasks do not fill whole waves of the VecEnv's {n_envs} envs")
         obs_shape = self.env.observation_space.shape or ()
-        action_shape = (
-            (1,) if isinstance(self.env.action_space, spaces.Discrete) else self.env.action_space.shape
-        )
+        action_shape = (1,) if isinstance(self.env.action_space, spaces.Discrete) else self.env.action_space.shape
         out = Rollouts(
             observations=np.zeros((n_tasks, n_steps, *obs_shape), dtype=np.float32),
             actions=np.zeros((n_tasks, n_steps, *(action_shape or ())), dtype=np.float32),
@@ -50,9 +48,7 @@ class VecEnvSampler:
         )
         for first in range(0, n_tasks, n_envs):
             columns = slice(first, first + n_envs)
-            self._collect_wave(
-                tasks[columns], {k: v[columns] for k, v in params.items()}, n_steps, on_step, out, first
-            )
+            self._collect_wave(tasks[columns], {k: v[columns] for k, v in params.items()}, n_steps, on_step, out, first)
         return out
 
     def _collect_wave(

@@ -28,9 +28,7 @@ def test_set_task_with_metaworlds_task_gives_metaworlds_observation(metaworld_ml
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 
     for family in ("door-close", "pick-place", "shelf-place"):
-        mw_tasks = [
-            t for t in metaworld_ml10.train_tasks + metaworld_ml10.test_tasks if t.env_name == f"{family}-v3"
-        ]
+        mw_tasks = [t for t in metaworld_ml10.train_tasks + metaworld_ml10.test_tasks if t.env_name == f"{family}-v3"]
         stock = ALL_V3_ENVIRONMENTS[f"{family}-v3"]()
         env = gym.make(f"ML10-{family}-v0")
         for index in (0, 17, 49):
@@ -52,9 +50,7 @@ def test_other_seeds_are_generated_once_and_cached(tmp_path: Any, monkeypatch: p
     cached = list(tmp_path.glob(f"*seed{seed}.npz"))
     assert len(cached) == 1
     reference = metaworld.ML10(seed=seed)
-    expected = [
-        pickle.loads(t.data)["rand_vec"] for t in reference.test_tasks if t.env_name == "lever-pull-v3"
-    ]
+    expected = [pickle.loads(t.data)["rand_vec"] for t in reference.test_tasks if t.env_name == "lever-pull-v3"]
     np.testing.assert_array_equal(table, np.asarray(expected))
     np.testing.assert_array_equal(tasks.load_goal_table(cached[0])["lever-pull"], table)
     assert not np.array_equal(table, tasks.goal_variations("lever-pull", 0))

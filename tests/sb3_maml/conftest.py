@@ -29,9 +29,7 @@ class BanditMetaEnv(gym.Env):
         assert self._arm is not None
         return self._arm
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         if self._arm is None:
             self._arm = self.sample_tasks(1)[0]

@@ -26,9 +26,7 @@ def make_policy(action_space: gym.Space, dtype: th.dtype = th.float32) -> ActorC
     return policy.to(dtype)
 
 
-def task_data(
-    policy: ActorCriticPolicy, n_tasks: int = 3, n: int = 7, seed: int = 0, dtype: th.dtype = th.float32
-):
+def task_data(policy: ActorCriticPolicy, n_tasks: int = 3, n: int = 7, seed: int = 0, dtype: th.dtype = th.float32):
     gen = th.Generator().manual_seed(seed)
     obs = th.randn(n_tasks, n, 3, generator=gen, dtype=dtype)
     if isinstance(policy.action_space, gym.spaces.Discrete):
@@ -129,9 +127,7 @@ def meta_objective(policy: ActorCriticPolicy, theta_flat: th.Tensor, second_orde
 def test_second_order_meta_gradient_matches_finite_differences(policy: ActorCriticPolicy) -> None:
     policy = policy.to(th.float64)
     names = adaptation.actor_parameter_names(policy)
-    theta = th.cat(
-        [p.detach().reshape(-1) for n, p in policy.named_parameters() if n in names]
-    ).requires_grad_()
+    theta = th.cat([p.detach().reshape(-1) for n, p in policy.named_parameters() if n in names]).requires_grad_()
     (gradient,) = th.autograd.grad(meta_objective(policy, theta, second_order=True), theta)
     (first_order,) = th.autograd.grad(meta_objective(policy, theta, second_order=False), theta)
     gen = th.Generator().manual_seed(3)
@@ -139,9 +135,9 @@ def test_second_order_meta_gradient_matches_finite_differences(policy: ActorCrit
     for _ in range(4):
         v = th.randn(theta.shape, generator=gen, dtype=th.float64)
         with th.no_grad():
-            fd = (
-                meta_objective(policy, theta + eps * v, True) - meta_objective(policy, theta - eps * v, True)
-            ) / (2 * eps)
+            fd = (meta_objective(policy, theta + eps * v, True) - meta_objective(policy, theta - eps * v, True)) / (
+                2 * eps
+            )
         assert float(gradient @ v) == pytest.approx(float(fd), rel=1e-5, abs=1e-9)
     # The Hessian term reaches the initial parameters: first order differs from the true meta-gradient.
     assert not th.allclose(gradient, first_order, rtol=1e-3, atol=1e-6)
@@ -161,11 +157,7 @@ def test_log_prob_and_kl_match_sb3_on_flat_batches(policy: ActorCriticPolicy) ->
     kl = adaptation.kl_per_sample(ours, other)
     assert kl.shape == (3, 7) and bool((kl > 0).all())
     flat_p = copy.copy(policy.action_dist).proba_distribution(
-        *(
-            (ours.distribution.mean[0], params["log_std"][0])
-            if "log_std" in params
-            else (ours.distribution.logits[0],)
-        )
+        *((ours.distribution.mean[0], params["log_std"][0]) if "log_std" in params else (ours.distribution.logits[0],))
     )
     flat_q = copy.copy(policy.action_dist).proba_distribution(
         *(

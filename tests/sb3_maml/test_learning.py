@@ -19,9 +19,7 @@ def best_task_agnostic_return(goals: np.ndarray) -> float:
     at every step it stands at one point p for all tasks, at mean distance at least that of the goals'
     geometric median. So no task-agnostic policy beats ``-HORIZON * min_p mean_i |p - g_i|``.
     """
-    cost = minimize(
-        lambda p: np.linalg.norm(goals - p, axis=1).mean(), goals.mean(axis=0), method="Nelder-Mead"
-    )
+    cost = minimize(lambda p: np.linalg.norm(goals - p, axis=1).mean(), goals.mean(axis=0), method="Nelder-Mead")
     return -HORIZON * float(cost.fun)
 
 

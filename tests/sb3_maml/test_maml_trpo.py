@@ -115,16 +115,12 @@ def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> Non
     phases = list(model._phases)
     names = model._actor_names
 
-    def surrogate_and_kl(
-        params: dict[str, th.Tensor], old: Any, old_log_prob: th.Tensor
-    ) -> tuple[float, float]:
+    def surrogate_and_kl(params: dict[str, th.Tensor], old: Any, old_log_prob: th.Tensor) -> tuple[float, float]:
         batched = adaptation.batch_parameters(params, 4)
         adapted = model._inner_step(batched, phases[0])
         dist = adaptation.distribution(model.policy, adapted, phases[-1].observations)
         ratio = th.exp(adaptation.log_prob(dist, phases[-1].actions) - old_log_prob)
-        return float((ratio * phases[-1].advantages).mean()), float(
-            adaptation.kl_per_sample(old, dist).mean()
-        )
+        return float((ratio * phases[-1].advantages).mean()), float(adaptation.kl_per_sample(old, dist).mean())
 
     before = adaptation.actor_parameters(model.policy, names)
     with th.no_grad():
@@ -137,9 +133,7 @@ def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> Non
     surrogate_before, _ = surrogate_and_kl(before, old, old_log_prob)
     model.train()
     assert model.logger.name_to_value["train/line_search_success"] == 1.0
-    surrogate_after, kl = surrogate_and_kl(
-        adaptation.actor_parameters(model.policy, names), old, old_log_prob
-    )
+    surrogate_after, kl = surrogate_and_kl(adaptation.actor_parameters(model.policy, names), old, old_log_prob)
     assert surrogate_after > surrogate_before
     assert 0 < kl <= 0.02
     assert kl == pytest.approx(model.logger.name_to_value["train/kl"], rel=1e-4)
@@ -323,9 +317,7 @@ def test_vec_env_runs_tasks_in_waves() -> None:
 @pytest.mark.parametrize("first_order", [False, True])
 def test_tiny_budget_on_real_ml10(first_order: bool, tmp_path: Path) -> None:
     env = gym.make("ML10-train-v0", max_episode_steps=10)
-    model = MAMLTRPO(
-        "MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0
-    )
+    model = MAMLTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0)
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(model.steps_per_iteration)
     header, row = (tmp_path / "progress.csv").read_text().splitlines()[:2]

@@ -55,9 +55,7 @@ def test_line_search_takes_the_first_improving_step_within_the_bound() -> None:
         x = float(candidate)
         return x, x**2  # surrogate grows with x, KL = x^2
 
-    result = trust_region.backtracking_line_search(
-        evaluate, params, step, 0.0, max_kl=0.5, shrink=0.5, max_steps=5
-    )
+    result = trust_region.backtracking_line_search(evaluate, params, step, 0.0, max_kl=0.5, shrink=0.5, max_steps=5)
     assert result.accepted and result.steps == 2 and float(result.params) == 0.5 and result.kl == 0.25
 
 

@@ -1,0 +1,137 @@
+"""MetaEvalCallback: held-out adaptation every few meta-iterations, logged and kept for the figures."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
+
+import gymnasium as gym
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
+from sb3_maml.maml_trpo.env_setup import prepare_task_env
+
+if TYPE_CHECKING:
+    from sb3_maml.maml_trpo import MAMLTRPO
+
+logger = logging.getLogger(__name__)
+
+
+class MetaEvalCallback(BaseCallback):
+    """Every ``eval_freq`` meta-iterations, adapt the model on held-out tasks and log how it does.
+
+    The evaluation runs before the iteration's collection (so iteration 0 is the initialisation) on the
+    same tasks each time (drawn with ``seed``). It logs ``eval/test_pre_adapt_success``,
+    ``eval/test_post_adapt_success``, ``eval/test_pre_adapt_return``, ``eval/test_post_adapt_return``,
+    ``eval/test_post_adapt_success/<family>`` and ``eval/iteration`` (outer steps taken so far), keeps
+    every result in :attr:`history`, and writes it to ``history_path`` as JSON after each evaluation.
+
+    :param eval_env: the held-out meta-env (an id, env or VecEnv).
+    :param eval_freq: evaluate every this many meta-iterations.
+    :param n_tasks: held-out tasks per evaluation.
+    :param adaptation_steps: inner steps; "post" is after the last.
+    :param episodes_per_step: episodes per task and phase.
+    :param seed: seed of the evaluation (tasks, resets, actions).
+    :param best_model_save_path: if given, save the model with the best post-adaptation success there
+        (``best_model.zip``), for early stopping as the paper suggests.
+    :param history_path: JSON file for the history.
+    """
+
+    def __init__(
+        self,
+        eval_env: gym.Env | VecEnv | str = "ML10-test-v0",
+        eval_freq: int = 10,
+        n_tasks: int = 10,
+        adaptation_steps: int = 1,
+        episodes_per_step: int = 10,
+        seed: int = 0,
+        best_model_save_path: str | Path | None = None,
+        history_path: str | Path | None = None,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if eval_freq < 1 or n_tasks < 1 or adaptation_steps < 1 or episodes_per_step < 1:
+            raise ValueError(
+                "eval_freq, n_tasks, adaptation_steps and episodes_per_step must be >= 1; got "
+                f"{eval_freq}, {n_tasks}, {adaptation_steps}, {episodes_per_step}"
+            )
+        self.eval_env_spec = eval_env
+        self.eval_freq = eval_freq
+        self.n_tasks = n_tasks
+        self.adaptation_steps = adaptation_steps
+        self.episodes_per_step = episodes_per_step
+        self.seed = seed
+        self.best_model_save_path = Path(best_model_save_path) if best_model_save_path is not None else None
+        self.history_path = Path(history_path) if history_path is not None else None
+        self.history: list[dict[str, Any]] = []
+        self.best_success = -1.0
+        self._eval_env: VecEnv | None = None
+        self._last_evaluated: int | None = None
+
+    def _init_callback(self) -> None:
+        if self._eval_env is None:
+            self._eval_env = prepare_task_env(self.eval_env_spec, self.n_tasks)
+
+    def _on_rollout_start(self) -> None:
+        iteration = self.model._n_updates
+        if iteration % self.eval_freq == 0 and iteration != self._last_evaluated:
+            self.evaluate(record=True)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.model._n_updates != self._last_evaluated:
+            self.evaluate(record=False)  # the last dump is past: history only
+
+    def evaluate(self, record: bool = True) -> AdaptationResult:
+        """Run one evaluation now, append it to the history, and log it if ``record``."""
+        assert self._eval_env is not None
+        iteration = self.model._n_updates
+        result = evaluate_adaptation(
+            cast("MAMLTRPO", self.model),
+            self._eval_env,
+            self.adaptation_steps,
+            self.episodes_per_step,
+            self.n_tasks,
+            self.seed,
+        )
+        self._last_evaluated = iteration
+        pre, post = result.mean_success(0), result.mean_success(-1)
+        if record:
+            self.logger.record("eval/iteration", iteration)
+            self.logger.record("eval/test_pre_adapt_success", pre)
+            self.logger.record("eval/test_post_adapt_success", post)
+            self.logger.record("eval/test_pre_adapt_return", result.mean_return(0))
+            self.logger.record("eval/test_post_adapt_return", result.mean_return(-1))
+            for family, values in result.by_family().items():
+                self.logger.record(f"eval/test_post_adapt_success/{family}", values["success"][-1])
+        self.history.append({"iteration": iteration, "timesteps": self.num_timesteps, "result": result.to_dict()})
+        if self.history_path is not None:
+            write_json_atomic(self.history_path, self.history)
+        if self.best_model_save_path is not None and post > self.best_success:
+            self.best_success = post
+            self.best_model_save_path.mkdir(parents=True, exist_ok=True)
+            self.model.save(self.best_model_save_path / "best_model.zip")
+        logger.info(
+            "meta-eval after %d iterations: held-out success %.1f%% -> %.1f%%",
+            iteration,
+            100 * pre,
+            100 * post,
+        )
+        return result
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON through a temporary file and a rename, so readers never see half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp", delete=False) as tmp:
+        json.dump(data, tmp, indent=1)
+        tmp.flush()
+        os.fsync(tmp.fileno())
+    os.replace(tmp.name, path)

@@ -1,0 +1,214 @@
+"""``ml10-maml``: train, evaluate, reproduce the paper's experiment, and plot a run.
+
+ml10-maml reproduce --out runs/paper            # the whole experiment (paper configuration)
+ml10-maml reproduce --out runs/smoke --smoke    # the same pipeline in a few minutes
+ml10-maml train --out runs/a --iterations 50 --inner-lr 0.05
+ml10-maml evaluate runs/a/model.zip --out runs/a
+ml10-maml plot runs/a
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from sb3_maml.experiment import CONFIGS, ExperimentConfig
+
+EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
+
+
+def _number(kind: type, low: float, high: float | None = None, above_low: bool = False) -> Callable[[str], float]:
+    """An argparse type: ``kind`` in [low, high] (or (low, high] with ``above_low``), with a clear message."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if kind is int else 'a number'}, got {text!r}"
+            ) from None
+        if (value <= low if above_low else value < low) or (high is not None and value > high):
+            bound = f"> {low}" if above_low else f">= {low}"
+            raise argparse.ArgumentTypeError(f"must be {bound}{'' if high is None else f' and <= {high}'}, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+POSITIVE_INT = _number(int, 1)
+POSITIVE_FLOAT = _number(float, 0.0, above_low=True)
+EPISODE_STEPS = _number(int, 1, 500)
+
+
+def _training_options(parser: argparse.ArgumentParser) -> None:
+    paper = CONFIGS["paper"]
+    group = parser.add_argument_group("training (defaults: the paper's configuration)")
+    group.add_argument(
+        "--config",
+        choices=sorted(CONFIGS),
+        default="paper",
+        help="base configuration: 'paper' (300 iterations, ~18M env steps) or 'smoke' (minutes)",
+    )
+    group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
+    group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
+    group.add_argument(
+        "--meta-batch-size", type=POSITIVE_INT, help=f"tasks per iteration (paper: {paper.meta_batch_size})"
+    )
+    group.add_argument(
+        "--episodes-per-task",
+        type=POSITIVE_INT,
+        help=f"episodes per task before and after adaptation (paper: {paper.episodes_per_task})",
+    )
+    group.add_argument(
+        "--max-episode-steps",
+        type=EPISODE_STEPS,
+        help=f"episode length, 1-500 (paper: {paper.max_episode_steps})",
+    )
+    group.add_argument("--inner-lr", type=POSITIVE_FLOAT, help=f"inner step size (paper: {paper.inner_lr})")
+    group.add_argument("--num-inner-steps", type=POSITIVE_INT, help=f"inner steps (paper: {paper.num_inner_steps})")
+    group.add_argument("--target-kl", type=POSITIVE_FLOAT, help=f"outer KL bound (paper: {paper.target_kl})")
+    group.add_argument(
+        "--first-order", action="store_true", default=None, help="first-order MAML (paper: second order)"
+    )
+    group.add_argument(
+        "--baseline",
+        choices=("value", "linear"),
+        help="advantage baseline: the (32, 32) value net (paper) or a per-task linear baseline",
+    )
+    group.add_argument(
+        "--eval-freq",
+        type=POSITIVE_INT,
+        help=f"held-out evaluation every N iterations (default {paper.eval_freq})",
+    )
+    group.add_argument(
+        "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
+    )
+    group.add_argument(
+        "--checkpoint-freq",
+        type=POSITIVE_INT,
+        help=f"checkpoint every N iterations (default {paper.checkpoint_freq})",
+    )
+    group.add_argument("--no-progress-bar", action="store_true", help="no progress bar (e.g. for batch jobs)")
+
+
+def _config(args: argparse.Namespace) -> ExperimentConfig:
+    base = CONFIGS["smoke" if getattr(args, "smoke", False) else args.config]
+    overrides = {
+        f.name: getattr(args, f.name) for f in dataclasses.fields(base) if getattr(args, f.name, None) is not None
+    }
+    return dataclasses.replace(base, **overrides)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ml10-maml",
+        description="MAML-TRPO on Meta-World ML10: the paper's experiment and its parts.",
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    train = commands.add_parser(
+        "train",
+        help="meta-train, with held-out evaluations, checkpoints and logs in --out",
+        description="Meta-train MAML-TRPO on ML10's training families.",
+    )
+    train.add_argument("--out", type=Path, required=True, help="run directory (logs, checkpoints, model.zip)")
+    _training_options(train)
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="the paper's whole experiment: train, evaluate, five figures, tables",
+        description="Train with the paper's configuration, evaluate held-out adaptation over 0-3 steps against an "
+        "untrained baseline, and write fig1-fig5, results.json and results.md into --out.",
+    )
+    reproduce.add_argument("--out", type=Path, required=True, help="run directory")
+    reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
+    _training_options(reproduce)
+
+    evaluate = commands.add_parser(
+        "evaluate",
+        help="held-out adaptation of a saved model over 0-3 steps, with the untrained baseline",
+        description="Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
+        "architecture; write final_evaluation.json and the figures it allows into --out.",
+    )
+    evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
+    evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
+    evaluate.add_argument("--env", default="ML10-test-v0", help="held-out meta-env id (default ML10-test-v0)")
+    evaluate.add_argument("--adaptation-steps", type=POSITIVE_INT, default=3, help="gradient steps (default 3)")
+    evaluate.add_argument("--episodes", type=POSITIVE_INT, default=10, help="episodes per task and step (default 10)")
+    evaluate.add_argument("--tasks", type=POSITIVE_INT, default=20, help="held-out tasks (default 20)")
+    evaluate.add_argument(
+        "--max-episode-steps",
+        type=EPISODE_STEPS,
+        default=150,
+        help="episode length (default 150, the paper's)",
+    )
+    evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+
+    plot = commands.add_parser(
+        "plot",
+        help="remake figures and tables from a run directory's logs",
+        description="Remake fig1-fig5, results.json and results.md from the logs in RUN_DIR "
+        "(a finished or an interrupted run).",
+    )
+    plot.add_argument("run_dir", type=Path, help="a directory written by train, reproduce or evaluate")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    log = logging.getLogger("ml10-maml")
+    try:
+        if args.command == "plot":
+            from sb3_maml.reporting.report import make_report
+
+            results = make_report(args.run_dir)
+            log.info("wrote %s and results.md/json in %s", ", ".join(results["figures"]), args.run_dir)
+        elif args.command == "evaluate":
+            _evaluate(args)
+        else:
+            from sb3_maml import experiment
+
+            config = _config(args)
+            if args.command == "train":
+                experiment.train(args.out, config, args.seed, progress_bar=not args.no_progress_bar)
+            else:
+                experiment.reproduce(args.out, config, args.seed, progress_bar=not args.no_progress_bar)
+    except (FileNotFoundError, ValueError, TypeError) as error:
+        log.error("%s", error)
+        return 2
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from sb3_maml.experiment import final_evaluation
+    from sb3_maml.maml_trpo import MAMLTRPO
+    from sb3_maml.reporting.report import make_report
+
+    if not args.model.is_file():
+        raise FileNotFoundError(f"no model file at {args.model}")
+    model = MAMLTRPO.load(args.model)
+    config = dataclasses.replace(
+        CONFIGS["paper"],
+        eval_env=args.env,
+        final_adaptation_steps=args.adaptation_steps,
+        eval_episodes=args.episodes,
+        final_test_tasks=args.tasks,
+        max_episode_steps=args.max_episode_steps,
+        num_inner_steps=model.num_inner_steps,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    final_evaluation(model, args.out, config, args.seed, include_train=False)
+    make_report(args.out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

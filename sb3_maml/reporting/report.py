@@ -1,0 +1,263 @@
+"""A run directory's figures and tables, beside the paper's numbers.
+
+A run directory (written by ``ml10-maml train`` / ``reproduce`` / ``evaluate``) holds:
+
+- ``config.json``: the configuration and seed;
+- ``progress.csv``: SB3's csv log, one row per meta-iteration;
+- ``eval_history.json``: the held-out evaluations during training (:class:`~sb3_maml.callbacks.MetaEvalCallback`);
+- ``final_evaluation.json``: the final adaptation results (``test.maml``, ``test.baseline``, ``train.maml``).
+
+Every file is optional: :func:`make_report` draws what the files present allow, and says in
+``results.md`` what is missing, so an interrupted run can be reported too.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
+from sb3_maml.callbacks import write_json_atomic
+from sb3_maml.evaluation import AdaptationResult
+from sb3_maml.reporting import figures
+
+logger = logging.getLogger(__name__)
+
+FIGURES = (
+    "fig1_policy_loss.png",
+    "fig2_adaptation_steps.png",
+    "fig3_train_test_success.png",
+    "fig4_train_tasks.png",
+    "fig5_test_tasks.png",
+)
+TRAIN_SMOOTHING = 10
+"""Without a final evaluation, training success is the mean of the last this-many iterations' logs."""
+
+
+def paper_results() -> dict[str, Any]:
+    """The paper's numbers, shipped with the package, with their source."""
+    text = resources.files("sb3_maml.reporting").joinpath("data/paper_results.json").read_text()
+    return dict(json.loads(text))
+
+
+@dataclass
+class RunLogs:
+    """What a run directory holds; missing files are empty."""
+
+    directory: Path
+    config: dict[str, Any] = field(default_factory=dict)
+    progress: list[dict[str, str]] = field(default_factory=list)
+    history: list[dict[str, Any]] = field(default_factory=list)
+    final: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def read(cls, directory: Path) -> RunLogs:
+        if not directory.is_dir():
+            raise FileNotFoundError(f"no run directory at {directory}")
+        logs = cls(directory)
+        if (directory / "config.json").is_file():
+            logs.config = json.loads((directory / "config.json").read_text())
+        if (directory / "progress.csv").is_file():
+            with open(directory / "progress.csv", newline="") as f:
+                logs.progress = list(csv.DictReader(f))
+        if (directory / "eval_history.json").is_file():
+            logs.history = json.loads((directory / "eval_history.json").read_text())
+        if (directory / "final_evaluation.json").is_file():
+            logs.final = json.loads((directory / "final_evaluation.json").read_text())
+        if not (logs.progress or logs.history or logs.final):
+            raise FileNotFoundError(
+                f"{directory} holds no progress.csv, eval_history.json or final_evaluation.json: nothing to plot"
+            )
+        return logs
+
+    def result(self, split: str, who: str) -> AdaptationResult | None:
+        data = self.final.get(split, {}).get(who)
+        return AdaptationResult.from_dict(data) if data else None
+
+    @property
+    def inner_steps(self) -> int:
+        return int(self.config.get("config", {}).get("num_inner_steps", 1))
+
+
+def _percent_by_family(result: AdaptationResult, column: int) -> dict[str, float]:
+    return {family: 100 * values["success"][column] for family, values in result.by_family().items()}
+
+
+def final_success(logs: RunLogs) -> dict[str, Any]:
+    """This run's final success after adaptation, overall and per family, and where each number comes from."""
+    out: dict[str, Any] = {
+        "final_success_percent": {},
+        "train_families_percent": {},
+        "test_families_percent": {},
+    }
+    sources = {}
+    column = logs.inner_steps
+    test = logs.result("test", "maml")
+    if test is not None:
+        column_test = min(column, test.adaptation_steps)
+        out["final_success_percent"]["test"] = 100 * test.mean_success(column_test)
+        out["test_families_percent"] = _percent_by_family(test, column_test)
+        sources["test"] = f"final evaluation, {len(test.task_names)} held-out tasks, after {column_test} step(s)"
+    elif logs.history:
+        last = AdaptationResult.from_dict(logs.history[-1]["result"])
+        out["final_success_percent"]["test"] = 100 * last.mean_success(-1)
+        out["test_families_percent"] = _percent_by_family(last, -1)
+        sources["test"] = f"last evaluation during training (after {logs.history[-1]['iteration']} iterations)"
+    train = logs.result("train", "maml")
+    if train is not None:
+        column_train = min(column, train.adaptation_steps)
+        out["final_success_percent"]["train"] = 100 * train.mean_success(column_train)
+        out["train_families_percent"] = _percent_by_family(train, column_train)
+        sources["train"] = f"final evaluation, {len(train.task_names)} training tasks, after {column_train} step(s)"
+    elif logs.progress:
+        tail = logs.progress[-TRAIN_SMOOTHING:]
+        out["final_success_percent"]["train"] = 100 * float(
+            np.mean([float(r["meta/post_adapt_success"]) for r in tail])
+        )
+        for family in TRAIN_TASKS:
+            values = [float(r[key]) for r in tail if (key := f"meta/post_adapt_success/{family}") in r and r[key]]
+            if values:
+                out["train_families_percent"][family] = 100 * float(np.mean(values))
+        sources["train"] = f"training logs, mean of the last {len(tail)} iterations"
+    out["sources"] = sources
+    return out
+
+
+def make_report(directory: str | Path) -> dict[str, Any]:
+    """Draw the figures and write ``results.json`` and ``results.md`` in ``directory``; return the results."""
+    directory = Path(directory)
+    logs = RunLogs.read(directory)
+    paper = paper_results()
+    ours = final_success(logs)
+    made, missing = [], []
+
+    def draw(name: str, needs: str, available: bool, draw_it: Any) -> None:
+        if available:
+            made.append(draw_it(directory / name).name)
+        else:
+            missing.append(f"{name} (needs {needs})")
+            logger.warning("skipping %s: it needs %s", name, needs)
+
+    draw(
+        "fig1_policy_loss.png",
+        "progress.csv",
+        bool(logs.progress),
+        lambda p: figures.policy_loss(logs.progress, p),
+    )
+    maml_test, baseline_test = logs.result("test", "maml"), logs.result("test", "baseline")
+    draw(
+        "fig2_adaptation_steps.png",
+        "final_evaluation.json (run `ml10-maml evaluate`)",
+        maml_test is not None,
+        lambda p: figures.adaptation_steps(maml_test, baseline_test, p),  # type: ignore[arg-type]
+    )
+    draw(
+        "fig3_train_test_success.png",
+        "progress.csv",
+        bool(logs.progress),
+        lambda p: figures.train_test_success(logs.progress, logs.history, p),
+    )
+    families_train = [f for f in TRAIN_TASKS]
+    draw(
+        "fig4_train_tasks.png",
+        "training logs or a final evaluation",
+        bool(ours["train_families_percent"]),
+        lambda p: figures.family_success(
+            ours["train_families_percent"],
+            paper["train_families_percent"],
+            families_train,
+            "Final success by training family (after adaptation)",
+            p,
+        ),
+    )
+    draw(
+        "fig5_test_tasks.png",
+        "a held-out evaluation",
+        bool(ours["test_families_percent"]),
+        lambda p: figures.family_success(
+            ours["test_families_percent"],
+            paper["test_families_percent"],
+            list(TEST_TASKS),
+            "Final success by held-out family (after adaptation)",
+            p,
+        ),
+    )
+    last = logs.progress[-1] if logs.progress else {}
+    results = {
+        "paper": paper,
+        "ours": ours,
+        "adaptation_steps": {
+            who: result.by_family() for who, result in (("maml", maml_test), ("baseline", baseline_test)) if result
+        },
+        "config": logs.config.get("config", {}),
+        "seed": logs.config.get("seed"),
+        "iterations": int(float(last["time/iterations"])) if last.get("time/iterations") else 0,
+        "env_steps": int(float(last["time/total_timesteps"])) if last.get("time/total_timesteps") else 0,
+        "training_wall_clock_s": float(last["time/time_elapsed"]) if last.get("time/time_elapsed") else None,
+        "figures": made,
+        "missing": missing,
+    }
+    write_json_atomic(directory / "results.json", results)
+    (directory / "results.md").write_text(results_markdown(results))
+    return results
+
+
+def _fmt(value: float | None) -> str:
+    return "-" if value is None or not np.isfinite(value) else f"{value:.1f}"
+
+
+def results_markdown(results: dict[str, Any]) -> str:
+    """``results.md``: this run's numbers beside the paper's, the run's configuration, and the caveats."""
+    paper, ours = results["paper"], results["ours"]
+    lines = ["# MAML-TRPO on Meta-World ML10: this run and the paper", ""]
+    wall = results["training_wall_clock_s"]
+    lines += [
+        f"Seed {results['seed']}, {results['iterations']} meta-iterations, {results['env_steps']:,} env steps, "
+        f"training wall-clock {_fmt(wall / 3600 if wall else None)} h.",
+        "",
+        "## Final success after adaptation (%)",
+        "",
+        "| split | this run | paper | this run's source |",
+        "| --- | --- | --- | --- |",
+    ]
+    for split in ("train", "test"):
+        lines.append(
+            f"| {split} | {_fmt(ours['final_success_percent'].get(split))} | "
+            f"{_fmt(paper['final_success_percent'][split])} | {ours['sources'].get(split, 'not measured')} |"
+        )
+    for split, families in (("train", TRAIN_TASKS), ("test", TEST_TASKS)):
+        lines += [
+            "",
+            f"## {split.capitalize()} families (%)",
+            "",
+            "| family | this run | paper |",
+            "| --- | --- | --- |",
+        ]
+        for family in families:
+            lines.append(
+                f"| {family} | {_fmt(ours[f'{split}_families_percent'].get(family))} | "
+                f"{_fmt(paper[f'{split}_families_percent'].get(family))} |"
+            )
+    if results["adaptation_steps"]:
+        lines += ["", "## Held-out adaptation: return (success %) after k gradient steps", ""]
+        steps = len(next(iter(next(iter(results["adaptation_steps"].values())).values()))["returns"])
+        lines += ["| family | who | " + " | ".join(f"k={k}" for k in range(steps)) + " |"]
+        lines += ["| --- | --- | " + " | ".join("---" for _ in range(steps)) + " |"]
+        for who, by_family in results["adaptation_steps"].items():
+            for family, values in by_family.items():
+                cells = [f"{r:.1f} ({100 * s:.0f})" for r, s in zip(values["returns"], values["success"], strict=True)]
+                lines.append(f"| {family} | {who} | " + " | ".join(cells) + " |")
+    lines += ["", "## Configuration", "", "```json", json.dumps(results["config"], indent=1), "```"]
+    lines += ["", "## Notes", ""]
+    lines += [f"- {note}" for note in paper["notes"]]
+    lines.append("- Success is Metaworld's `success` at any step of an episode, averaged over episodes and tasks.")
+    lines += [f"- Not drawn: {m}" for m in results["missing"]]
+    lines += ["", f"Paper numbers: {paper['source']}.", ""]
+    return "\n".join(lines)

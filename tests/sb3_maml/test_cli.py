@@ -1,0 +1,116 @@
+"""ml10-maml end to end: reproduce --smoke, plot (also of an interrupted run), evaluate, and bad flags."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import ml10_gym
+from sb3_maml.cli import build_parser, main
+from sb3_maml.reporting.report import FIGURES
+
+OUTPUTS = (*FIGURES, "results.json", "results.md")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("smoke")
+    assert main(["reproduce", "--out", str(out), "--smoke", "--no-progress-bar"]) == 0
+    return out
+
+
+def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:
+    for name in OUTPUTS:
+        assert (smoke_run / name).is_file() and (smoke_run / name).stat().st_size > 0, name
+    results = json.loads((smoke_run / "results.json").read_text())
+    assert sorted(results["ours"]["train_families_percent"]) == sorted(ml10_gym.TRAIN_TASKS)
+    assert sorted(results["ours"]["test_families_percent"]) == sorted(ml10_gym.TEST_TASKS)
+    assert sorted(results["adaptation_steps"]["maml"]) == sorted(ml10_gym.TEST_TASKS)
+    assert sorted(results["adaptation_steps"]["baseline"]) == sorted(ml10_gym.TEST_TASKS)
+    assert results["paper"]["final_success_percent"] == {"train": 21.0, "test": 13.2}
+    assert results["iterations"] == 2 and results["env_steps"] == 2 * 10 * 20 * 2
+    assert results["missing"] == []
+    markdown = (smoke_run / "results.md").read_text()
+    assert "| test | " in markdown and "omits push and pick-place" in markdown
+    assert (smoke_run / "model.zip").is_file() and list((smoke_run / "checkpoints").glob("*.zip"))
+
+
+def test_plot_remakes_the_figures(smoke_run: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "run"
+    shutil.copytree(smoke_run, copy)
+    for name in OUTPUTS:
+        (copy / name).unlink()
+    assert main(["plot", str(copy)]) == 0
+    assert all((copy / name).is_file() for name in OUTPUTS)
+
+
+def test_plot_an_interrupted_run(smoke_run: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "interrupted"
+    copy.mkdir()
+    for name in ("config.json", "progress.csv", "eval_history.json"):
+        shutil.copy(smoke_run / name, copy / name)
+    assert main(["plot", str(copy)]) == 0
+    results = json.loads((copy / "results.json").read_text())
+    assert results["missing"] == ["fig2_adaptation_steps.png (needs final_evaluation.json (run `ml10-maml evaluate`))"]
+    assert "training logs" in results["ours"]["sources"]["train"]
+    assert "last evaluation during training" in results["ours"]["sources"]["test"]
+
+
+def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
+    out = tmp_path / "eval"
+    args = [
+        "evaluate",
+        str(smoke_run / "model.zip"),
+        "--out",
+        str(out),
+        "--adaptation-steps",
+        "1",
+        "--episodes",
+        "1",
+        "--tasks",
+        "5",
+        "--max-episode-steps",
+        "10",
+    ]
+    assert main(args) == 0
+    final = json.loads((out / "final_evaluation.json").read_text())
+    assert len(final["test"]["maml"]["returns"]) == 5 and len(final["test"]["maml"]["returns"][0]) == 2
+    assert (out / "fig2_adaptation_steps.png").is_file() and (out / "fig5_test_tasks.png").is_file()
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "--out", "x", "--iterations", "0"], "must be >= 1"),
+        (["train", "--out", "x", "--inner-lr", "-1"], "must be > 0.0"),
+        (["train", "--out", "x", "--max-episode-steps", "501"], "<= 500"),
+        (["train", "--out", "x", "--meta-batch-size", "two"], "expected an integer"),
+        (["train", "--out", "x", "--baseline", "critic"], "invalid choice"),
+        (["train"], "--out"),
+    ],
+)
+def test_bad_flags_are_refused_with_the_reason(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as excinfo:
+        build_parser().parse_args(argv)
+    assert excinfo.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    assert main(["plot", str(tmp_path / "nope")]) == 2
+    assert "no run directory" in caplog.text
+
+
+@pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"]])
+def test_help_explains_every_option(command: list[str]) -> None:
+    out = subprocess.run([sys.executable, "-m", "sb3_maml.cli", *command, "--help"], capture_output=True, text=True)
+    assert out.returncode == 0
+    assert "usage: ml10-maml" in out.stdout
+    for line in out.stdout.splitlines():
+        if line.strip().startswith("--") and "  " in line.strip():
+            assert line.split("  ", 1)[1].strip(), line  # an option with no explanation

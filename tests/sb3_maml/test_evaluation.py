@@ -33,14 +33,14 @@ def test_shapes_and_column_zero_is_before_adaptation(trained: MAMLTRPO) -> None:
 
 def test_deterministic_for_a_seed_and_leaves_training_rngs_alone(trained: MAMLTRPO) -> None:
     state = th.get_rng_state()
-    np_state = np.random.get_state()[1].copy()
+    np_state = np.random.get_state()[1].copy()  # noqa: NPY002  # the global SB3 seeds
     a = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
     b = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
     c = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=8)
     np.testing.assert_array_equal(a.returns, b.returns)
     assert not np.array_equal(a.returns, c.returns)
     assert th.equal(th.get_rng_state(), state)
-    np.testing.assert_array_equal(np.random.get_state()[1], np_state)
+    np.testing.assert_array_equal(np.random.get_state()[1], np_state)  # noqa: NPY002
 
 
 def test_result_round_trips_through_json(trained: MAMLTRPO) -> None:

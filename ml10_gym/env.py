@@ -10,10 +10,10 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from ml10_gym.fast import fast_env_class, stock_env_class
 from ml10_gym.tasks import (
     ML10Task,
     check_family,
-    metaworld_name,
     resolve_families,
     sample_tasks,
     task_from_metaworld,
@@ -72,6 +72,8 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     :param width: render width in pixels.
     :param height: render height in pixels.
     :param camera_name: a Metaworld camera (e.g. ``"corner"``), or None for the default.
+    :param fast: step :mod:`ml10_gym.fast`'s subclasses of the Metaworld envs, which give identical results
+        faster; False uses Metaworld's stock classes.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 80}  # noqa: RUF012
@@ -86,6 +88,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         width: int = 480,
         height: int = 480,
         camera_name: str | None = None,
+        fast: bool = True,
     ) -> None:
         self.families = resolve_families(families)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -94,6 +97,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
         self.benchmark_seed = int(benchmark_seed)
         self.terminate_on_success = bool(terminate_on_success)
+        self.fast = bool(fast)
         self.render_mode = render_mode
         self._render_kwargs = {"width": width, "height": height, "camera_name": camera_name}
         self.observation_space: spaces.Box = _observation_space()  # type: ignore[assignment]
@@ -189,8 +193,6 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     # -- internals ---------------------------------------------------------------------------------------
     def _metaworld_env(self, family: str) -> Any:
         if family not in self._envs:
-            from metaworld.env_dict import ALL_V3_ENVIRONMENTS
-
-            env_cls = ALL_V3_ENVIRONMENTS[metaworld_name(family)]
+            env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
             self._envs[family] = env_cls(render_mode=self.render_mode, **self._render_kwargs)
         return self._envs[family]

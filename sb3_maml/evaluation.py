@@ -156,13 +156,11 @@ def evaluate_adaptation(
     n_tasks = len(tasks) if tasks is not None else n_tasks
     vec_env = env if isinstance(env, VecEnv) else prepare_task_env(env, n_tasks)
     n_steps = episodes_per_step * episode_limit(vec_env)
-    with preserved_global_rngs():
-        if seed is not None:
-            th.manual_seed(seed)
+    with preserved_global_rngs():  # envs of users' may draw from the global generators
         chosen = list(tasks) if tasks is not None else sample_eval_tasks(vec_env, n_tasks, seed)
-        if seed is not None:
-            vec_env.seed(seed)
-        phases, _ = model.adaptation_rollouts(chosen, env=vec_env, num_steps=adaptation_steps, n_steps=n_steps)
+        phases, _ = model.adaptation_rollouts(
+            chosen, env=vec_env, num_steps=adaptation_steps, n_steps=n_steps, seed=seed
+        )
     returns = np.array([[np.mean(r) for r in phase.episode_returns] for phase in phases]).T
     success = np.array([[np.mean(s) for s in phase.episode_successes] for phase in phases]).T
     episodes = np.array([[len(r) for r in phase.episode_returns] for phase in phases]).T

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import copy
+import functools
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
@@ -12,14 +14,20 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from ml10_gym.protocol import META_ENV_METHODS, check_meta_env
 
 
-def clone_env(env: gym.Env) -> gym.Env:
-    """A fresh copy of ``env``: remade from its spec when it has a usable one, else a deep copy."""
+def env_factory(env: gym.Env) -> Callable[[], gym.Env]:
+    """A picklable function that builds fresh copies of ``env`` (without a Monitor wrapper).
+
+    It remakes the env from its spec when the spec can be remade (then nothing of the instance travels),
+    else it deep-copies the instance.
+    """
     inner = env.env if isinstance(env, Monitor) else env
-    try:
-        clone = gym.make(inner.spec) if inner.spec is not None else copy.deepcopy(inner)
-    except (gym.error.Error, ValueError, TypeError, AttributeError):  # a spec that cannot be remade
-        clone = copy.deepcopy(inner)
-    return Monitor(clone) if isinstance(env, Monitor) else clone
+    if inner.spec is not None:
+        try:
+            gym.make(inner.spec).close()
+            return functools.partial(gym.make, inner.spec)
+        except (gym.error.Error, ValueError, TypeError, AttributeError):  # a spec that cannot be remade
+            pass
+    return functools.partial(copy.deepcopy, inner)
 
 
 def task_vec_env(env: VecEnv, meta_batch_size: int) -> VecEnv:
@@ -31,8 +39,9 @@ def task_vec_env(env: VecEnv, meta_batch_size: int) -> VecEnv:
     """
     if isinstance(env, DummyVecEnv) and env.num_envs == 1 and meta_batch_size > 1:
         first = env.envs[0]
-        envs = [first, *(clone_env(first) for _ in range(meta_batch_size - 1))]
-        return DummyVecEnv([_returns(e) for e in envs])
+        factory = env_factory(first)
+        copies = [Monitor(factory()) if isinstance(first, Monitor) else factory() for _ in range(meta_batch_size - 1)]
+        return DummyVecEnv([_returns(e) for e in [first, *copies]])
     if meta_batch_size % env.num_envs:
         raise ValueError(
             f"meta_batch_size={meta_batch_size} must be a multiple of the VecEnv's num_envs={env.num_envs} "

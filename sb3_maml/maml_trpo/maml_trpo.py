@@ -21,16 +21,16 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, make_phase_batch
 from sb3_maml.maml_trpo import trust_region
-from sb3_maml.maml_trpo.env_setup import check_task_env, episode_limit, prepare_task_env, task_vec_env
+from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
 from sb3_maml.maml_trpo.policies import MlpPolicy
-from sb3_maml.sampling import Rollouts, StopCollection, VecEnvSampler
+from sb3_maml.sampling import ProcessSampler, Rollouts, Sampler, StopCollection, VecEnvSampler, usable_cores
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
@@ -98,6 +98,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param gamma: discount factor.
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
     :param normalize_advantage: normalise advantages per task (inner and outer steps).
+    :param n_workers: sampler processes (default: the usable cores). With 1, or with a VecEnv that is not a
+        DummyVecEnv, tasks are stepped in this process. Results do not depend on it: task i of a phase
+        draws its resets and action noise from its own seeded streams.
     :param use_sde: not supported (must be False); kept for SB3's signature.
     :param stats_window_size: episodes averaged in ``rollout/`` logs.
     :param tensorboard_log: tensorboard log directory.
@@ -133,6 +136,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         gamma: float = 0.99,
         gae_lambda: float = 1.0,
         normalize_advantage: bool = True,
+        n_workers: int | None = None,
         use_sde: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -183,6 +187,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.n_critic_updates = n_critic_updates
         self.batch_size = batch_size
         self.normalize_advantage = normalize_advantage
+        self.n_workers = usable_cores() if n_workers is None else n_workers
         self.skipped_updates = 0
         self._phases: list[PhaseBatch] = []
         if _init_setup_model:
@@ -204,10 +209,27 @@ class MAMLTRPO(OnPolicyAlgorithm):
         adaptation.check_policy(self.policy)
         self._actor_names = adaptation.actor_parameter_names(self.policy)
         self._adapted_names = [n for n in self._actor_names if self.adapt_log_std or n != "log_std"]
-        self._sampler = VecEnvSampler(self.env, self.policy) if self.env is not None else None
+        if getattr(self, "_sampling_rng", None) is None:  # a loaded model keeps its stream
+            self._sampling_rng = np.random.default_rng(self.seed)
+        self._sampler: Sampler | None = None  # built on first use: worker processes start then
+        self._task_source: Any = None  # the unwrapped env sample_tasks draws from, built on first use
+
+    @property
+    def sampler(self) -> Sampler:
+        """The backend that collects meta-batches on the training env (started on first use)."""
+        if self._sampler is None:
+            assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+            if self.n_workers > 1 and isinstance(self.env, DummyVecEnv):
+                self._sampler = ProcessSampler(env_factory(self.env.envs[0]), self.policy, self.n_workers)
+            else:
+                self._sampler = VecEnvSampler(self.env, self.policy)
+        return self._sampler
+
+    def _phase_seed(self) -> int:
+        return int(self._sampling_rng.integers(2**31 - 2**20))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_sampler", "_phases"]
+        return [*super()._excluded_save_params(), "_sampler", "_phases", "_task_source"]
 
     @classmethod
     def load(
@@ -229,9 +251,21 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     # -- sampling ----------------------------------------------------------------------------------------
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
-        """Draw tasks from the training env (its first sub-env's ``sample_tasks``)."""
+        """Draw tasks from the training env's task distribution.
+
+        They come from a copy of the training env that is never stepped, seeded once with the model's seed,
+        so the tasks do not depend on how (or by which sampler) the envs are reset. For a VecEnv that is not a
+        DummyVecEnv, the first sub-env's ``sample_tasks`` is used.
+        """
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-        return self.env.env_method("sample_tasks", n_tasks or self.meta_batch_size, indices=[0])[0]
+        n_tasks = n_tasks or self.meta_batch_size
+        if self._task_source is None and isinstance(self.env, DummyVecEnv):
+            source = env_factory(self.env.envs[0])()
+            source.reset(seed=self.seed)
+            self._task_source = source.unwrapped
+        if self._task_source is not None:
+            return list(self._task_source.sample_tasks(n_tasks))
+        return self.env.env_method("sample_tasks", n_tasks, indices=[0])[0]
 
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer | None, n_rollout_steps: int
@@ -241,7 +275,6 @@ class MAMLTRPO(OnPolicyAlgorithm):
         MAML keeps one buffer per phase (``self._phases``) instead of SB3's single ``rollout_buffer``.
         :return: False if a callback stopped training.
         """
-        assert self._sampler is not None
         start = time.perf_counter()
         tasks = self.sample_tasks()
         params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
@@ -249,7 +282,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
         for phase in range(self.num_inner_steps + 1):
             callback.on_rollout_start()
             try:
-                rollouts = self._sampler.collect(tasks, params, n_rollout_steps, self._step_hook(callback))
+                rollouts = self.sampler.collect(
+                    tasks, params, n_rollout_steps, self._step_hook(callback), self._phase_seed()
+                )
             except StopCollection:
                 return False
             finally:
@@ -306,6 +341,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         env: GymEnv | str | None = None,
         num_steps: int | None = None,
         n_steps: int | None = None,
+        seed: int | None = None,
     ) -> tuple[list[Rollouts], Params]:
         """Adapt to ``tasks`` as in training, without training: collect, step, collect again, ...
 
@@ -315,18 +351,20 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
         :param num_steps: inner steps (default ``num_inner_steps``).
         :param n_steps: steps per task and phase (default: the model's ``n_steps``).
+        :param seed: seed of the envs' resets and the action noise (phase k uses ``seed + k * 100_000``);
+            default: drawn from the model's sampling stream.
         :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them), and the
             final adapted parameters, batched over the tasks.
         """
-        sampler = self._sampler if env is None else VecEnvSampler(prepare_task_env(env, len(tasks)), self.policy)
-        assert sampler is not None, "the model has no env; pass env="
+        sampler = self.sampler if env is None else VecEnvSampler(prepare_task_env(env, len(tasks)), self.policy)
         params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
         steps = n_steps or self.n_steps
-        phases = []
-        for _ in range(self.num_inner_steps if num_steps is None else num_steps):
-            phases.append(sampler.collect(tasks, params, steps, lambda *_: True))
-            params = self.adapt(phases[-1], params)
-        phases.append(sampler.collect(tasks, params, steps, lambda *_: True))
+        base = self._phase_seed() if seed is None else seed
+        phases: list[Rollouts] = []
+        for phase in range(1 + (self.num_inner_steps if num_steps is None else num_steps)):
+            if phase:
+                params = self.adapt(phases[-1], params)
+            phases.append(sampler.collect(tasks, params, steps, lambda *_: True, base + phase * 100_000))
         return phases, params
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
@@ -533,5 +571,9 @@ def _check_hyperparameters(args: dict[str, Any]) -> None:
             raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
     if args["baseline"] not in ("value", "linear"):
         raise ValueError(f"baseline must be 'value' or 'linear', got {args['baseline']!r}")
+    if args["n_workers"] is not None and (
+        not isinstance(args["n_workers"], (int, np.integer)) or args["n_workers"] < 1
+    ):
+        raise ValueError(f"n_workers must be None (all usable cores) or an integer >= 1, got {args['n_workers']!r}")
     if args["use_sde"]:
         raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")

@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+import torch as th
 
+from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 
 StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
@@ -35,6 +37,20 @@ class Rollouts:
     def n_tasks(self) -> int:
         return int(self.observations.shape[0])
 
+    @classmethod
+    def concatenate(cls, parts: Sequence[Rollouts]) -> Rollouts:
+        """Join rollouts of consecutive task groups into one, in order."""
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in _ARRAYS}
+        return cls(
+            **arrays,
+            episode_returns=[r for p in parts for r in p.episode_returns],
+            episode_successes=[s for p in parts for s in p.episode_successes],
+            task_names=[n for p in parts for n in p.task_names],
+        )
+
+
+_ARRAYS = ("observations", "actions", "rewards", "episode_starts", "log_probs")
+
 
 class StopCollection(Exception):
     """Raised by a sampler when the step hook asked to stop (a callback returned False)."""
@@ -43,13 +59,36 @@ class StopCollection(Exception):
 class Sampler(Protocol):
     """Collects rollouts of a meta-batch: one interface for the in-process and multi-process backends.
 
-    A backend owns its environments; tasks and parameters travel to it, environments never do.
+    A backend owns its environments; tasks and parameters travel to it, environments never do. Task i
+    of a call draws its env resets and its action noise from streams seeded with ``seed + i``, so results
+    do not depend on how the tasks are spread over envs or processes.
     """
 
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook) -> Rollouts:
+    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int) -> Rollouts:
         """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T)."""
         ...
 
     def close(self) -> None:
         """Release the backend's environments and processes."""
         ...
+
+
+def action_noise(n_tasks: int, n_steps: int, noise_shape: tuple[int, ...], seed: int) -> th.Tensor:
+    """Standard-normal noise of shape (T, n_steps, *noise_shape), task i from a generator seeded ``seed + i``."""
+    out = th.empty((n_tasks, n_steps, *noise_shape))
+    for i in range(n_tasks):
+        out[i] = th.randn((n_steps, *noise_shape), generator=th.Generator().manual_seed(seed + i))
+    return out
+
+
+def sample_with_noise(dist: adaptation.Distribution, noise: th.Tensor) -> th.Tensor:
+    """Actions from a batch of distributions with pre-drawn standard-normal ``noise``.
+
+    Gaussian: ``mean + std * noise``. Categorical: the Gumbel-max trick on ``-log(-log(Phi(noise)))``.
+    """
+    torch_dist = dist.distribution
+    if isinstance(dist, adaptation.DiagGaussianDistribution):
+        return torch_dist.mean + torch_dist.stddev * noise  # type: ignore[union-attr]
+    uniform = th.special.ndtr(noise).clamp(1e-12, 1 - 1e-12)
+    gumbel = -th.log(-th.log(uniform))
+    return (torch_dist.logits + gumbel).argmax(dim=-1, keepdim=True).to(th.float32)  # type: ignore[union-attr]

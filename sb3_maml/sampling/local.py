@@ -13,7 +13,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
+from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, sample_with_noise
 
 
 class VecEnvSampler:
@@ -30,7 +30,7 @@ class VecEnvSampler:
         self.env = env
         self.policy = policy
 
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook) -> Rollouts:
+    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int = 0) -> Rollouts:
         n_tasks, n_envs = len(tasks), self.env.num_envs
         if n_tasks % n_envs:
             raise ValueError(f"{n_tasks} tasks do not fill whole waves of the VecEnv's {n_envs} envs")
@@ -48,25 +48,36 @@ class VecEnvSampler:
         )
         for first in range(0, n_tasks, n_envs):
             columns = slice(first, first + n_envs)
-            self._collect_wave(tasks[columns], {k: v[columns] for k, v in params.items()}, n_steps, on_step, out, first)
+            wave_params = {k: v[columns] for k, v in params.items()}
+            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first)
         return out
 
     def _collect_wave(
-        self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, out: Rollouts, first: int
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        out: Rollouts,
+        first: int,
+        seed: int,
     ) -> None:
         env, n_envs = self.env, self.env.num_envs
         for j, task in enumerate(tasks):
             env.env_method("set_task", task, indices=[j])
+        env.seed(seed)  # column j resets with seed + j: the task's own stream
         obs = env.reset()  # the tasks take effect at this reset
+        discrete = isinstance(env.action_space, spaces.Discrete)
+        noise_shape = (int(env.action_space.n),) if discrete else tuple(env.action_space.shape or ())  # type: ignore[attr-defined]
+        noise = action_noise(n_envs, n_steps, noise_shape, seed)
         episode_start = np.ones(n_envs, dtype=np.float32)
         running_return = np.zeros(n_envs)
         running_success = np.zeros(n_envs)
-        discrete = isinstance(env.action_space, spaces.Discrete)
         for step in range(n_steps):
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.policy.device).unsqueeze(1)  # (envs, 1, *obs)
                 dist = adaptation.distribution(self.policy, params, obs_tensor)
-                actions = dist.distribution.sample()
+                actions = sample_with_noise(dist, noise[:, step].unsqueeze(1).to(self.policy.device))
                 log_probs = adaptation.log_prob(dist, actions)
             actions_np = actions.squeeze(1).cpu().numpy()
             if isinstance(env.action_space, spaces.Box):

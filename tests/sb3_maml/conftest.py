@@ -50,6 +50,7 @@ def point_nav(max_episode_steps: int = 10) -> gym.Env:
 TINY = {
     "meta_batch_size": 4,
     "episodes_per_task": 2,
+    "n_workers": 1,
     "policy_kwargs": {"net_arch": {"pi": [16, 16], "vf": [8]}},
 }
 """A tiny configuration: one iteration is 4 tasks x 2 episodes x 10 steps x 2 phases = 160 steps."""

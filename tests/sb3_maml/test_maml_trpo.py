@@ -289,7 +289,7 @@ def test_adapt_public_api_returns_policies_one_can_predict_with() -> None:
     model = tiny_model()
     tasks = model.sample_tasks(4)
     params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), 4)
-    rollouts = model._sampler.collect(tasks, params, model.n_steps, lambda *_: True)
+    rollouts = model.sampler.collect(tasks, params, model.n_steps, lambda *_: True, 0)
     adapted = model.adapt(rollouts)
     assert adapted["action_net.weight"].shape[0] == 4
     policy = model.adapted_policy(adapted, task_index=2)
@@ -299,7 +299,8 @@ def test_adapt_public_api_returns_policies_one_can_predict_with() -> None:
 
 
 def test_discrete_actions_and_a_users_registered_env() -> None:
-    model = MAMLTRPO("MlpPolicy", "TestBandit-v0", meta_batch_size=4, episodes_per_task=4, seed=0)
+    # In worker processes: the env registered in the test's own module travels as a pickled spec.
+    model = MAMLTRPO("MlpPolicy", "TestBandit-v0", meta_batch_size=4, episodes_per_task=4, seed=0, n_workers=2)
     model.learn(3 * model.steps_per_iteration)
     assert model.num_timesteps == 3 * 4 * 20 * 2
 
@@ -317,7 +318,9 @@ def test_vec_env_runs_tasks_in_waves() -> None:
 @pytest.mark.parametrize("first_order", [False, True])
 def test_tiny_budget_on_real_ml10(first_order: bool, tmp_path: Path) -> None:
     env = gym.make("ML10-train-v0", max_episode_steps=10)
-    model = MAMLTRPO("MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0)
+    model = MAMLTRPO(
+        "MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0, n_workers=1
+    )
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(model.steps_per_iteration)
     header, row = (tmp_path / "progress.csv").read_text().splitlines()[:2]

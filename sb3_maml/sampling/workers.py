@@ -1,0 +1,172 @@
+"""The multi-process sampler: worker processes that each step a share of the meta-batch's tasks.
+
+Workers start once and live across iterations. Each builds its envs from a pickled factory (so a meta-env
+registered in the user's script, or passed as an instance, works without the registry) and holds a copy
+of the policy architecture; per call only the tasks, the per-task parameters and a seed travel, and the
+rollouts come back. Inside a worker, tasks are stepped together with :class:`VecEnvSampler`, one env per
+task and the policy batched over them, so a worker is not one process per env.
+
+Task i of a call draws from streams seeded ``seed + i`` wherever it runs, so the rollouts do not depend
+on the number of workers. SB3 callbacks see the same sequence of ``on_step`` calls as with the
+in-process sampler (one per vectorised step of ``len(tasks)`` envs), replayed once the phase's rollouts
+have arrived.
+
+The interface is :class:`~sb3_maml.sampling.base.Sampler`'s: construct (start), ``collect``, ``close``; a
+backend on a distributed engine only needs those three.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Sequence
+from multiprocessing.connection import Connection
+from typing import Any
+
+import cloudpickle
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_maml.adaptation import Params
+from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
+from sb3_maml.sampling.local import VecEnvSampler
+
+EnvFactory = Callable[[], gym.Env]
+
+
+def usable_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _worker(conn: Connection, payload: bytes) -> None:
+    """A worker's loop: build envs on demand, collect what it is asked, until told to stop."""
+    th.set_num_threads(1)
+    factory, policy = cloudpickle.loads(payload)
+    envs: list[gym.Env] = []
+    sampler: VecEnvSampler | None = None
+    while True:
+        command, data = conn.recv()
+        if command == "close":
+            for env in envs:
+                env.close()
+            conn.close()
+            return
+        tasks, params, n_steps, seed = data
+        try:
+            while len(envs) < len(tasks):
+                envs.append(Monitor(factory()))
+            if sampler is None or sampler.env.num_envs != len(tasks):
+                sampler = VecEnvSampler(DummyVecEnv([_returns(e) for e in envs[: len(tasks)]]), policy)
+            torch_params = {k: th.as_tensor(v) for k, v in params.items()}
+            rollouts = sampler.collect(tasks, torch_params, n_steps, lambda *_: True, seed)
+            conn.send(("ok", rollouts))
+        except Exception as error:  # report, keep serving: the main process decides
+            conn.send(("error", f"{type(error).__name__}: {error}"))
+
+
+def _returns(env: gym.Env) -> Callable[[], gym.Env]:
+    return lambda: env
+
+
+class ProcessSampler:
+    """Collects a meta-batch in ``n_workers`` processes, each stepping a contiguous share of the tasks.
+
+    :param env_factory: builds one fresh meta-env (pickled with cloudpickle, so closures and classes
+        defined in ``__main__`` travel too).
+    :param policy: the SB3 policy whose architecture the parameters fill.
+    :param n_workers: worker processes (at least 1).
+    :param start_method: multiprocessing start method; ``forkserver`` (the default where available) is safe
+        with torch. As with SB3's SubprocVecEnv, scripts must guard their entry point with
+        ``if __name__ == "__main__":``.
+    """
+
+    def __init__(
+        self, env_factory: EnvFactory, policy: ActorCriticPolicy, n_workers: int, start_method: str | None = None
+    ) -> None:
+        if n_workers < 1:
+            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+        method = start_method or ("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
+        context: Any = mp.get_context(method)
+        payload = cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu()))
+        self.n_workers = n_workers
+        self._conns: list[Connection] = []
+        self._processes = []
+        for rank in range(n_workers):
+            parent, child = context.Pipe()
+            process = context.Process(target=_worker, args=(child, payload), daemon=True, name=f"maml-sampler-{rank}")
+            process.start()
+            child.close()
+            self._conns.append(parent)
+            self._processes.append(process)
+
+    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int = 0) -> Rollouts:
+        shares = np.array_split(np.arange(len(tasks)), self.n_workers)
+        busy = []
+        for conn, share in zip(self._conns, shares, strict=True):
+            if len(share) == 0:
+                continue
+            first, last = int(share[0]), int(share[-1]) + 1
+            numpy_params = {k: v[first:last].detach().cpu().numpy() for k, v in params.items()}
+            conn.send(("collect", (list(tasks[first:last]), numpy_params, n_steps, seed + first)))
+            busy.append(conn)
+        parts = []
+        for conn in busy:
+            status, result = conn.recv()
+            if status != "ok":
+                raise RuntimeError(f"a sampler worker failed: {result}")
+            parts.append(result)
+        rollouts = Rollouts.concatenate(parts)
+        replay_steps(rollouts, on_step)
+        return rollouts
+
+    def close(self) -> None:
+        for conn in self._conns:
+            with contextlib.suppress(BrokenPipeError, OSError):  # a worker that is gone already
+                conn.send(("close", None))
+        for process in self._processes:
+            process.join(timeout=5)
+            if process.is_alive():
+                process.terminate()
+        self._conns, self._processes = [], []
+
+    def __del__(self) -> None:
+        if self._processes:
+            self.close()
+
+
+def replay_steps(rollouts: Rollouts, on_step: StepHook) -> None:
+    """Call ``on_step`` once per vectorised step of the collected rollouts, with the dones and the episode
+    infos (``episode``, ``is_success``) a VecEnv would have given.
+
+    :raises StopCollection: when ``on_step`` returns False.
+    """
+    n_tasks, n_steps = rollouts.rewards.shape
+    ends = np.zeros((n_tasks, n_steps), dtype=bool)
+    ends[:, :-1] = rollouts.episode_starts[:, 1:] > 0
+    # An episode that ended on the last step is recorded, though no next step starts another.
+    recorded = np.array([len(r) for r in rollouts.episode_returns])
+    ends[:, -1] = recorded > ends[:, :-1].sum(axis=1)
+    counters, starts = [0] * n_tasks, [0] * n_tasks
+    for step in range(n_steps):
+        infos: list[dict[str, Any]] = [{} for _ in range(n_tasks)]
+        for task in np.flatnonzero(ends[:, step]):
+            k = counters[task]
+            infos[task] = {
+                # As SB3's Monitor reports it (rounded); the wall-clock time is not known here.
+                "episode": {"r": round(rollouts.episode_returns[task][k], 6), "l": step + 1 - starts[task], "t": 0.0},
+                "is_success": rollouts.episode_successes[task][k],
+            }
+            counters[task] += 1
+            starts[task] = step + 1
+        if not on_step(n_tasks, infos, ends[:, step]):
+            raise StopCollection

@@ -1,0 +1,93 @@
+"""The samplers: per-task streams, worker processes, and results that do not depend on their number."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.envs import PointNavEnv
+from sb3_maml.sampling import ProcessSampler, VecEnvSampler
+from sb3_maml.sampling.base import action_noise
+from tests.sb3_maml.conftest import TINY, point_nav
+
+
+class StepLog(BaseCallback):
+    def __init__(self) -> None:
+        super().__init__()
+        self.timesteps: list[int] = []
+        self.episode_ends: list[int] = []
+
+    def _on_step(self) -> bool:
+        self.timesteps.append(self.num_timesteps)
+        self.episode_ends.append(int(np.sum(self.locals["dones"])))
+        return True
+
+
+def train(n_workers: int, iterations: int = 2, **overrides: Any) -> tuple[MAMLTRPO, StepLog]:
+    kwargs = {**TINY, "n_workers": n_workers, **overrides}
+    model = MAMLTRPO("MlpPolicy", kwargs.pop("env", None) or point_nav(), seed=0, **kwargs)
+    log = StepLog()
+    model.learn(iterations * model.steps_per_iteration, callback=log)
+    return model, log
+
+
+def test_results_do_not_depend_on_the_number_of_workers() -> None:
+    reference, reference_log = train(1)
+    for n_workers in (2, 3):
+        model, log = train(n_workers)
+        assert isinstance(model.sampler, ProcessSampler)
+        for key, value in reference.policy.state_dict().items():
+            assert th.equal(model.policy.state_dict()[key], value), (n_workers, key)
+        assert log.timesteps == reference_log.timesteps  # callbacks see the same steps
+        assert log.episode_ends == reference_log.episode_ends
+        episodes = [(e["r"], e["l"]) for e in model.ep_info_buffer]
+        assert episodes == [(pytest.approx(e["r"], abs=2e-6), e["l"]) for e in reference.ep_info_buffer]
+        model.sampler.close()
+
+
+def test_an_env_instance_without_spec_travels_as_a_copy() -> None:
+    model, _ = train(2, iterations=1, env=PointNavEnv(), n_steps=10)
+    assert model.num_timesteps == model.steps_per_iteration
+    model.sampler.close()
+
+
+def test_worker_errors_are_reported() -> None:
+    class Broken(PointNavEnv):
+        def step(self, action: Any) -> Any:
+            raise RuntimeError("the simulator exploded")
+
+    policy = MAMLTRPO("MlpPolicy", point_nav(), **TINY).policy
+    sampler = ProcessSampler(lambda: gym.wrappers.TimeLimit(Broken(), 5), policy, n_workers=1)
+    params = adaptation.batch_parameters(
+        adaptation.actor_parameters(policy, adaptation.actor_parameter_names(policy)), 2
+    )
+    with pytest.raises(RuntimeError, match="the simulator exploded"):
+        sampler.collect([(0.1, 0.1), (0.2, 0.2)], params, 5, lambda *_: True, 0)
+    sampler.close()
+    assert sampler._processes == []
+
+
+def test_each_task_has_its_own_noise_stream() -> None:
+    noise = action_noise(3, 4, (2,), seed=10)
+    np.testing.assert_array_equal(action_noise(2, 4, (2,), seed=11), noise[1:])
+
+
+def test_local_sampler_waves_match_one_wide_vec_env() -> None:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    names = adaptation.actor_parameter_names(model.policy)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, names), 4)
+    tasks = model.sample_tasks(4)
+    wide = model.sampler.collect(tasks, params, 20, lambda *_: True, 5)
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    narrow = VecEnvSampler(DummyVecEnv([lambda: Monitor(point_nav())]), model.policy)
+    waves = narrow.collect(tasks, params, 20, lambda *_: True, 5)
+    np.testing.assert_array_equal(wide.observations, waves.observations)
+    np.testing.assert_array_equal(wide.actions, waves.actions)

@@ -27,7 +27,7 @@ from torch import nn
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, make_phase_batch
-from sb3_maml.maml_trpo import trust_region
+from sb3_maml.maml_trpo import fisher, trust_region
 from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.sampling import ProcessSampler, Rollouts, Sampler, StopCollection, VecEnvSampler, usable_cores
@@ -378,72 +378,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
             raise RuntimeError("train() needs a meta-batch: call collect_rollouts() (or learn()) first")
         start = time.perf_counter()
         self.policy.set_training_mode(True)
-        own = dict(self.policy.named_parameters())
-        actor_params = [own[name] for name in self._actor_names]
-        theta_old = trust_region.flatten([p.detach() for p in actor_params])
-        post = self._phases[-1]
-
-        def adapted(theta: th.Tensor) -> Params:
-            params = dict(zip(self._actor_names, trust_region.unflatten(theta, actor_params), strict=True))
-            batched = adaptation.batch_parameters(params, post.observations.shape[0])
-            for phase in self._phases[:-1]:
-                batched = self._inner_step(batched, phase, second_order=not self.first_order)
-            return batched
-
-        with th.no_grad():
-            old_dist = adaptation.distribution(self.policy, adapted(theta_old), post.observations)
-            old_log_prob = adaptation.log_prob(old_dist, post.actions)
-
-        def surrogate_and_kl(theta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-            dist = adaptation.distribution(self.policy, adapted(theta), post.observations)
-            ratio = th.exp(adaptation.log_prob(dist, post.actions) - old_log_prob)
-            return (ratio * post.advantages).mean(), adaptation.kl_per_sample(old_dist, dist).mean()
-
-        theta = theta_old.clone().requires_grad_(True)
-        surrogate, kl = surrogate_and_kl(theta)
-        gradient = trust_region.flat_gradient(surrogate, [theta], retain_graph=True)
-        fisher_product = trust_region.fisher_vector_product(kl, [theta], self.cg_damping)
-        direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=self.cg_max_steps)
-        accepted, steps, improvement, new_kl = False, 0, 0.0, 0.0
-        reason = ""
-        if not bool(th.isfinite(direction).all()):
-            reason = "non-finite search direction (non-finite gradient or Fisher-vector product)"
-        else:
-            try:
-                step_size = trust_region.max_step_size(direction, fisher_product(direction), self.target_kl)
-            except FloatingPointError as error:
-                reason = str(error)
-        if not reason:
-
-            def evaluate(candidate: th.Tensor) -> tuple[float, float]:
-                with th.no_grad():
-                    new_surrogate, new_kl = surrogate_and_kl(candidate)
-                return float(new_surrogate), float(new_kl)
-
-            result = trust_region.backtracking_line_search(
-                evaluate,
-                theta_old,
-                step_size * direction,
-                surrogate.item(),
-                self.target_kl,
-                self.line_search_shrinking_factor,
-                self.line_search_max_iter,
-            )
-            accepted, steps, new_kl = result.accepted, result.steps, result.kl
-            if accepted:
-                improvement = result.surrogate - surrogate.item()
-                with th.no_grad():
-                    for param, value in zip(
-                        actor_params, trust_region.unflatten(result.params, actor_params), strict=True
-                    ):
-                        param.copy_(value)
-        else:
-            self.skipped_updates += 1
-            warnings.warn(
-                f"MAML-TRPO skipped an outer step, parameters unchanged: {reason}",
-                RuntimeWarning,
-                stacklevel=2,
-            )
+        accepted, steps, improvement, new_kl = self._outer_step()
         value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
         self._n_updates += 1
         self.logger.record("train/kl", new_kl)
@@ -458,6 +393,72 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("time/optimize_s", time.perf_counter() - start)
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
+
+    def _outer_step(self) -> tuple[bool, int, float, float]:
+        """Conjugate gradient and line search; returns (accepted, candidates tried, improvement, KL)."""
+        own = dict(self.policy.named_parameters())
+        actor_params = [own[name] for name in self._actor_names]
+        theta_old = trust_region.flatten([p.detach() for p in actor_params])
+        post = self._phases[-1]
+        adapted_outputs = fisher.AdaptedOutputs(
+            self.policy,
+            self._actor_names,
+            actor_params,
+            self._adapted_names,
+            [fisher.InnerData(p.observations, p.actions, p.advantages) for p in self._phases[:-1]],
+            post.observations,
+            self.inner_lr,
+            second_order=not self.first_order,
+        )
+        linear = fisher.Linearization(adapted_outputs, theta_old)  # one forward, reused by every product
+        old_dist = self._output_distribution(linear.outputs, linear.log_std)
+        old_log_prob = adaptation.log_prob(old_dist, post.actions)
+
+        def surrogate_and_kl(outputs: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+            dist = self._output_distribution(outputs, log_std)
+            ratio = th.exp(adaptation.log_prob(dist, post.actions) - old_log_prob)
+            return (ratio * post.advantages).mean(), adaptation.kl_per_sample(old_dist, dist).mean()
+
+        outputs, log_std = linear.outputs.clone().requires_grad_(True), linear.log_std.clone().requires_grad_(True)
+        surrogate, _ = surrogate_and_kl(outputs, log_std)
+        d_outputs, d_log_std = th.autograd.grad(surrogate, [outputs, log_std], allow_unused=True)
+        gradient = linear.pull_back(d_outputs, th.zeros_like(log_std) if d_log_std is None else d_log_std)
+        fisher_product = linear.fisher_vector_product(self.cg_damping)
+        direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=self.cg_max_steps)
+        try:
+            if not bool(th.isfinite(direction).all()):
+                raise FloatingPointError("non-finite search direction (non-finite gradient or Fisher products)")
+            step_size = trust_region.max_step_size(direction, fisher_product(direction), self.target_kl)
+        except FloatingPointError as error:
+            self.skipped_updates += 1
+            warnings.warn(
+                f"MAML-TRPO skipped an outer step, parameters unchanged: {error}", RuntimeWarning, stacklevel=3
+            )
+            return False, 0, 0.0, 0.0
+
+        def evaluate(candidate: th.Tensor) -> tuple[float, float]:
+            with th.no_grad():  # the inner step's gradients are torch.func transforms: they still run
+                new_surrogate, new_kl = surrogate_and_kl(*adapted_outputs(candidate))
+            return float(new_surrogate), float(new_kl)
+
+        result = trust_region.backtracking_line_search(
+            evaluate,
+            theta_old,
+            step_size * direction,
+            surrogate.item(),
+            self.target_kl,
+            self.line_search_shrinking_factor,
+            self.line_search_max_iter,
+        )
+        if result.accepted:
+            with th.no_grad():
+                for param, value in zip(actor_params, trust_region.unflatten(result.params, actor_params), strict=True):
+                    param.copy_(value)
+        improvement = result.surrogate - surrogate.item() if result.accepted else 0.0
+        return result.accepted, result.steps, improvement, result.kl
+
+    def _output_distribution(self, outputs: th.Tensor, log_std: th.Tensor) -> adaptation.Distribution:
+        return adaptation.action_distribution(self.policy, {"log_std": log_std}, outputs)
 
     def _fit_value_function(self) -> float:
         """Regress the value network on the returns of every phase of the iteration (Adam, minibatches)."""

@@ -1,0 +1,153 @@
+"""Fisher-vector products through the adaptation, by forward-over-reverse differentiation.
+
+The outer step needs ``H v`` for the Hessian ``H`` of the mean KL between the adapted policies before and
+after the step, at ``theta_old``, as a function of the initial parameters ``theta``. Differentiating the KL
+twice through a second-order inner step (double backward) costs about a third-order pass per product.
+At ``theta_old`` the KL and its gradient vanish, so exactly
+
+    H = J^T F J,
+
+with ``J`` the Jacobian of the adapted policies' outputs (action means or logits, and ``log_std``) with
+respect to ``theta`` through the inner steps, and ``F`` the Hessian of the KL with respect to those
+outputs, which is known in closed form (``1 / sigma^2`` for Gaussian means, 2 for ``log_std``,
+``diag(p) - p p^T`` for logits, each divided by the number of samples). So each product is one
+forward-mode pass (``J v``, forward over the inner step's reverse pass) and one reverse pass through a graph
+built once (``J^T w``). :func:`fisher_vector_product` is that; ``trust_region.fisher_vector_product`` is
+the plain double-backward version it is tested against.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import torch as th
+from stable_baselines3.common.distributions import DiagGaussianDistribution
+from stable_baselines3.common.policies import ActorCriticPolicy
+from torch.func import functional_call, grad, jvp, vjp, vmap
+
+from sb3_maml import adaptation
+from sb3_maml.adaptation import Params
+from sb3_maml.maml_trpo.trust_region import unflatten
+
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
+
+
+def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Diagonal-Gaussian log-density summed over the last dimension (as SB3's, written out for torch.func)."""
+    std = log_std.exp()
+    return (-((actions - mean) ** 2) / (2 * std**2) - th.log(std) - LOG_SQRT_2PI).sum(dim=-1)
+
+
+def categorical_log_prob(logits: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Categorical log-probability of integer ``actions`` (any trailing singleton dimension is dropped)."""
+    index = actions.long().reshape(logits.shape[:-1]).unsqueeze(-1)
+    return th.log_softmax(logits, dim=-1).gather(-1, index).squeeze(-1)
+
+
+@dataclass
+class InnerData:
+    """One inner step's data for every task: (T, N, ...) tensors."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    advantages: th.Tensor
+
+
+class AdaptedOutputs:
+    """``theta`` (flat) -> (action-head outputs of the adapted policies on ``post_obs``, adapted ``log_std``).
+
+    A pure function of ``theta`` written with ``torch.func`` (``vmap`` over tasks of ``grad`` of each task's
+    inner loss), so that ``jvp`` and ``vjp`` compose with it.
+    """
+
+    def __init__(
+        self,
+        policy: ActorCriticPolicy,
+        names: Sequence[str],
+        like: Sequence[th.Tensor],
+        adapted_names: Sequence[str],
+        inner: Sequence[InnerData],
+        post_observations: th.Tensor,
+        inner_lr: float,
+        second_order: bool,
+    ) -> None:
+        self.policy, self.names, self.like = policy, list(names), list(like)
+        self.adapted_names = set(adapted_names)
+        self.inner, self.post_observations = list(inner), post_observations
+        self.inner_lr, self.second_order = inner_lr, second_order
+        self.gaussian = isinstance(policy.action_dist, DiagGaussianDistribution)
+        self.module = adaptation._ActorOutput(policy)
+
+    def _outputs(self, params: Params, obs: th.Tensor) -> th.Tensor:
+        prefixed = {f"policy.{k}": v for k, v in params.items() if k != "log_std"}
+        return functional_call(self.module, prefixed, (obs,), strict=False)
+
+    def _task_loss(self, params: Params, obs: th.Tensor, actions: th.Tensor, advantages: th.Tensor) -> th.Tensor:
+        outputs = self._outputs(params, obs)
+        if self.gaussian:
+            log_prob = gaussian_log_prob(outputs, params["log_std"], actions)
+        else:
+            log_prob = categorical_log_prob(outputs, actions)
+        return -(log_prob * advantages).mean()
+
+    def __call__(self, theta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        params = dict(zip(self.names, unflatten(theta, self.like), strict=True))
+        n_tasks = self.post_observations.shape[0]
+        batched = adaptation.batch_parameters(params, n_tasks)
+        task_gradient = vmap(grad(self._task_loss))
+        for data in self.inner:
+            gradients = task_gradient(batched, data.observations, data.actions, data.advantages)
+            batched = {
+                k: p - self.inner_lr * (gradients[k] if self.second_order else gradients[k].detach())
+                if k in self.adapted_names
+                else p
+                for k, p in batched.items()
+            }
+        outputs = vmap(self._outputs)(batched, self.post_observations)
+        log_std = batched["log_std"] if self.gaussian else th.zeros(n_tasks, 0, device=theta.device)
+        return outputs, log_std
+
+
+class Linearization:
+    """The adapted policies' outputs at ``theta``, with the reverse pass kept for reuse.
+
+    :meth:`pull_back` maps a cotangent of the outputs to a gradient with respect to ``theta`` (``J^T w``);
+    :meth:`fisher_vector_product` gives ``v -> (J^T F J + damping I) v``.
+    """
+
+    def __init__(self, adapted_outputs: AdaptedOutputs, theta: th.Tensor) -> None:
+        self.adapted_outputs, self.theta = adapted_outputs, theta
+        primal, self._pullback = vjp(adapted_outputs, theta)[:2]
+        self.outputs, self.log_std = primal[0].detach(), primal[1].detach()
+
+    def pull_back(self, d_outputs: th.Tensor, d_log_std: th.Tensor) -> th.Tensor:
+        (vector,) = self._pullback((d_outputs, d_log_std))
+        return vector
+
+    def fisher_vector_product(self, damping: float) -> Callable[[th.Tensor], th.Tensor]:
+        gaussian = self.adapted_outputs.gaussian
+        n_tasks, n_samples = self.outputs.shape[0], self.outputs.shape[0] * self.outputs.shape[1]
+        inverse_variance = th.exp(-2 * self.log_std).unsqueeze(1)  # (T, 1, A) against (T, N, A)
+        probabilities = th.softmax(self.outputs, dim=-1)
+
+        def product(vector: th.Tensor) -> th.Tensor:
+            d_outputs, d_log_std = jvp(self.adapted_outputs, (self.theta,), (vector,))[1]
+            if gaussian:
+                w_outputs = d_outputs * inverse_variance / n_samples
+                w_log_std = 2.0 * d_log_std / n_tasks  # each of a task's N samples contributes 2 / (T N)
+            else:
+                centred = d_outputs - (probabilities * d_outputs).sum(-1, keepdim=True)
+                w_outputs = probabilities * centred / n_samples
+                w_log_std = th.zeros_like(d_log_std)
+            return self.pull_back(w_outputs, w_log_std) + damping * vector
+
+        return product
+
+
+def fisher_vector_product(
+    adapted_outputs: AdaptedOutputs, theta: th.Tensor, damping: float
+) -> Callable[[th.Tensor], th.Tensor]:
+    """``v -> (J^T F J + damping I) v`` at ``theta`` (= the KL Hessian there when ``theta`` is ``theta_old``)."""
+    return Linearization(adapted_outputs, theta).fisher_vector_product(damping)

@@ -1,0 +1,83 @@
+"""The forward-over-reverse Fisher-vector product equals the double-backward Hessian of the KL."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
+
+from sb3_maml import adaptation
+from sb3_maml.maml_trpo import fisher, trust_region
+
+
+def setup_problem(space: gym.Space, n_inner: int, seed: int = 0):  # type: ignore[no-untyped-def]
+    th.manual_seed(seed)
+    policy = ActorCriticPolicy(
+        gym.spaces.Box(-1, 1, (3,)),
+        space,
+        lambda _: 1e-3,
+        net_arch={"pi": [5, 5], "vf": [4]},
+        activation_fn=th.nn.Tanh,
+        log_std_init=-0.3,
+    ).to(th.float64)
+    names = adaptation.actor_parameter_names(policy)
+    like = [dict(policy.named_parameters())[n] for n in names]
+    gen = th.Generator().manual_seed(seed)
+
+    def data() -> fisher.InnerData:
+        obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
+        if isinstance(space, gym.spaces.Discrete):
+            actions = th.randint(0, int(space.n), (3, 6), generator=gen).to(th.float64)
+        else:
+            actions = th.randn(3, 6, 2, generator=gen, dtype=th.float64)
+        return fisher.InnerData(obs, actions, th.randn(3, 6, generator=gen, dtype=th.float64))
+
+    inner = [data() for _ in range(n_inner)]
+    post_obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
+    theta = trust_region.flatten([p.detach() for p in like])
+    return policy, names, like, inner, post_obs, theta
+
+
+def reference_kl(policy, names, like, inner, post_obs, adapt, second_order, lr):  # type: ignore[no-untyped-def]
+    def adapted(theta: th.Tensor) -> adaptation.Params:
+        params = dict(zip(names, trust_region.unflatten(theta, like), strict=True))
+        batched = adaptation.batch_parameters(params, 3)
+        for d in inner:
+            batched, _ = adaptation.inner_step(
+                policy, batched, d.observations, d.actions, d.advantages, lr, second_order=second_order, adapt=adapt
+            )
+        return batched
+
+    return adapted
+
+
+@pytest.mark.parametrize("second_order", [True, False])
+@pytest.mark.parametrize("space", [gym.spaces.Box(-1, 1, (2,)), gym.spaces.Discrete(4)], ids=["box", "discrete"])
+@pytest.mark.parametrize("n_inner, adapt_log_std", [(1, True), (2, True), (1, False)])
+def test_matches_the_double_backward_hessian(
+    space: gym.Space, second_order: bool, n_inner: int, adapt_log_std: bool
+) -> None:
+    policy, names, like, inner, post_obs, theta_old = setup_problem(space, n_inner)
+    adapt = [n for n in names if adapt_log_std or n != "log_std"]
+    adapted = reference_kl(policy, names, like, inner, post_obs, adapt, second_order, lr=0.4)
+    with th.no_grad():
+        old = adaptation.distribution(policy, adapted(theta_old), post_obs)
+    theta = theta_old.clone().requires_grad_(True)
+    kl = adaptation.kl_per_sample(old, adaptation.distribution(policy, adapted(theta), post_obs)).mean()
+    reference = trust_region.fisher_vector_product(kl, [theta], damping=0.01)
+
+    outputs = fisher.AdaptedOutputs(policy, names, like, adapt, inner, post_obs, 0.4, second_order)
+    fast = fisher.fisher_vector_product(outputs, theta_old, damping=0.01)
+    gen = th.Generator().manual_seed(1)
+    for _ in range(3):
+        v = th.randn(theta_old.shape, generator=gen, dtype=th.float64)
+        th.testing.assert_close(fast(v), reference(v), rtol=1e-9, atol=1e-12)
+
+
+def test_log_probs_match_sb3() -> None:
+    policy, names, like, inner, _, _ = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1)
+    params = adaptation.batch_parameters(dict(zip(names, like, strict=True)), 3)
+    dist = adaptation.distribution(policy, params, inner[0].observations)
+    ours = fisher.gaussian_log_prob(dist.distribution.mean, params["log_std"].unsqueeze(1), inner[0].actions)
+    th.testing.assert_close(ours, adaptation.log_prob(dist, inner[0].actions))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -10,6 +12,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.utils import safe_mean
 
 from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline
 from sb3_maml.sampling.base import Rollouts
@@ -89,3 +92,46 @@ def make_phase_batch(
         returns=th.as_tensor(buffer.returns.T.copy(), device=device),
         rollouts=rollouts,
     )
+
+
+def fit_value_network(
+    policy: ActorCriticPolicy, phases: Sequence[PhaseBatch], epochs: int, batch_size: int, actor_names: Sequence[str]
+) -> float:
+    """Regress the policy's value network on the GAE returns of every phase (Adam, shuffled minibatches).
+
+    Only the value network moves: gradients of the actor's parameters are dropped, since the actor changes
+    only by the trust-region step. :return: the mean minibatch loss (NaN if there were none).
+    """
+    obs = th.cat([p.observations.reshape(-1, *p.observations.shape[2:]) for p in phases])
+    returns = th.cat([p.returns.reshape(-1) for p in phases])
+    actor = set(actor_names)
+    losses = []
+    for _ in range(epochs):
+        for batch in th.randperm(len(returns), device=returns.device).split(batch_size):
+            loss = th.nn.functional.mse_loss(policy.predict_values(obs[batch]).flatten(), returns[batch])
+            policy.optimizer.zero_grad()
+            loss.backward()
+            for name, param in policy.named_parameters():
+                if name in actor:
+                    param.grad = None
+            policy.optimizer.step()
+            losses.append(loss.item())
+    return float(np.mean(losses)) if losses else float("nan")
+
+
+def meta_statistics(first: PhaseBatch, last: PhaseBatch) -> dict[str, float]:
+    """The paper's curves: episode returns, successes and policy losses before and after adaptation, and
+    the post-adaptation success of each family (``info["task_name"]``)."""
+    out = {}
+    for label, phase in (("pre_adapt", first), ("post_adapt", last)):
+        rollouts = phase.rollouts
+        out[f"meta/{label}_return"] = safe_mean([r for task in rollouts.episode_returns for r in task])
+        out[f"meta/{label}_success"] = safe_mean([s for task in rollouts.episode_successes for s in task])
+        out[f"meta/{label}_loss"] = float(phase.policy_loss.mean())
+    by_family: dict[str, list[float]] = defaultdict(list)
+    for name, successes in zip(last.rollouts.task_names, last.rollouts.episode_successes, strict=True):
+        if name is not None:
+            by_family[name].extend(successes)
+    for name, successes in sorted(by_family.items()):
+        out[f"meta/post_adapt_success/{name}"] = safe_mean(successes)
+    return out

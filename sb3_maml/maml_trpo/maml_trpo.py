@@ -6,7 +6,6 @@ import io
 import pathlib
 import time
 import warnings
-from collections import defaultdict
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -14,21 +13,20 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from sb3_contrib.common.utils import conjugate_gradient_solver
 from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
-from sb3_maml.advantages import Baseline, PhaseBatch, make_phase_batch
-from sb3_maml.maml_trpo import fisher, trust_region
+from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
 from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
+from sb3_maml.maml_trpo.hyperparameters import check_hyperparameters, torch_threads
+from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.sampling import ProcessSampler, Rollouts, Sampler, StopCollection, VecEnvSampler, usable_cores
 
@@ -146,7 +144,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ) -> None:
-        _check_hyperparameters(locals())
+        check_hyperparameters(locals())
         if isinstance(env, str):
             env = gym.make(env)  # not SB3's maybe_make_env, which asks for rgb_array rendering
         if env is not None:
@@ -378,7 +376,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
             raise RuntimeError("train() needs a meta-batch: call collect_rollouts() (or learn()) first")
         start = time.perf_counter()
         self.policy.set_training_mode(True)
-        accepted, steps, improvement, new_kl = self._outer_step()
+        # Sampler workers wait during the outer step: the learner may use their cores.
+        threads = usable_cores() if isinstance(self._sampler, ProcessSampler) else th.get_num_threads()
+        with torch_threads(threads):
+            accepted, steps, improvement, new_kl = self._outer_step()
         value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
         self._n_updates += 1
         self.logger.record("train/kl", new_kl)
@@ -395,108 +396,35 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
 
     def _outer_step(self) -> tuple[bool, int, float, float]:
-        """Conjugate gradient and line search; returns (accepted, candidates tried, improvement, KL)."""
-        own = dict(self.policy.named_parameters())
-        actor_params = [own[name] for name in self._actor_names]
-        theta_old = trust_region.flatten([p.detach() for p in actor_params])
-        post = self._phases[-1]
-        adapted_outputs = fisher.AdaptedOutputs(
+        """The trust-region step; returns (accepted, candidates tried, surrogate improvement, KL)."""
+        result = trpo_outer_step(
             self.policy,
             self._actor_names,
-            actor_params,
             self._adapted_names,
-            [fisher.InnerData(p.observations, p.actions, p.advantages) for p in self._phases[:-1]],
-            post.observations,
-            self.inner_lr,
+            self._phases,
+            inner_lr=self.inner_lr,
             second_order=not self.first_order,
+            target_kl=self.target_kl,
+            cg_max_steps=self.cg_max_steps,
+            cg_damping=self.cg_damping,
+            shrink=self.line_search_shrinking_factor,
+            max_candidates=self.line_search_max_iter,
         )
-        linear = fisher.Linearization(adapted_outputs, theta_old)  # one forward, reused by every product
-        old_dist = self._output_distribution(linear.outputs, linear.log_std)
-        old_log_prob = adaptation.log_prob(old_dist, post.actions)
-
-        def surrogate_and_kl(outputs: th.Tensor, log_std: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-            dist = self._output_distribution(outputs, log_std)
-            ratio = th.exp(adaptation.log_prob(dist, post.actions) - old_log_prob)
-            return (ratio * post.advantages).mean(), adaptation.kl_per_sample(old_dist, dist).mean()
-
-        outputs, log_std = linear.outputs.clone().requires_grad_(True), linear.log_std.clone().requires_grad_(True)
-        surrogate, _ = surrogate_and_kl(outputs, log_std)
-        d_outputs, d_log_std = th.autograd.grad(surrogate, [outputs, log_std], allow_unused=True)
-        gradient = linear.pull_back(d_outputs, th.zeros_like(log_std) if d_log_std is None else d_log_std)
-        fisher_product = linear.fisher_vector_product(self.cg_damping)
-        direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=self.cg_max_steps)
-        try:
-            if not bool(th.isfinite(direction).all()):
-                raise FloatingPointError("non-finite search direction (non-finite gradient or Fisher products)")
-            step_size = trust_region.max_step_size(direction, fisher_product(direction), self.target_kl)
-        except FloatingPointError as error:
+        if result.skipped:
             self.skipped_updates += 1
             warnings.warn(
-                f"MAML-TRPO skipped an outer step, parameters unchanged: {error}", RuntimeWarning, stacklevel=3
+                f"MAML-TRPO skipped an outer step, parameters unchanged: {result.skipped}", RuntimeWarning, stacklevel=3
             )
-            return False, 0, 0.0, 0.0
-
-        def evaluate(candidate: th.Tensor) -> tuple[float, float]:
-            with th.no_grad():  # the inner step's gradients are torch.func transforms: they still run
-                new_surrogate, new_kl = surrogate_and_kl(*adapted_outputs(candidate))
-            return float(new_surrogate), float(new_kl)
-
-        result = trust_region.backtracking_line_search(
-            evaluate,
-            theta_old,
-            step_size * direction,
-            surrogate.item(),
-            self.target_kl,
-            self.line_search_shrinking_factor,
-            self.line_search_max_iter,
-        )
-        if result.accepted:
-            with th.no_grad():
-                for param, value in zip(actor_params, trust_region.unflatten(result.params, actor_params), strict=True):
-                    param.copy_(value)
-        improvement = result.surrogate - surrogate.item() if result.accepted else 0.0
-        return result.accepted, result.steps, improvement, result.kl
-
-    def _output_distribution(self, outputs: th.Tensor, log_std: th.Tensor) -> adaptation.Distribution:
-        return adaptation.action_distribution(self.policy, {"log_std": log_std}, outputs)
+        return result.accepted, result.steps, result.improvement, result.kl
 
     def _fit_value_function(self) -> float:
-        """Regress the value network on the returns of every phase of the iteration (Adam, minibatches)."""
         self._update_learning_rate(self.policy.optimizer)
-        obs = th.cat([p.observations.reshape(-1, *p.observations.shape[2:]) for p in self._phases])
-        returns = th.cat([p.returns.reshape(-1) for p in self._phases])
-        losses = []
-        for _ in range(self.n_critic_updates):
-            for batch in th.randperm(len(returns), device=returns.device).split(self.batch_size):
-                loss = nn.functional.mse_loss(self.policy.predict_values(obs[batch]).flatten(), returns[batch])
-                self.policy.optimizer.zero_grad()
-                loss.backward()
-                for name, param in self.policy.named_parameters():
-                    if name in self._actor_names:  # the actor moves only by the trust-region step
-                        param.grad = None
-                self.policy.optimizer.step()
-                losses.append(loss.item())
-        return float(np.mean(losses)) if losses else float("nan")
+        return fit_value_network(self.policy, self._phases, self.n_critic_updates, self.batch_size, self._actor_names)
 
     # -- logging and the learning loop -------------------------------------------------------------------
     def _record_meta_statistics(self) -> None:
-        """The paper's curves: returns, successes and policy losses before and after adaptation."""
-        first, last = self._phases[0], self._phases[-1]
-        for label, phase in (("pre_adapt", first), ("post_adapt", last)):
-            rollouts = phase.rollouts
-            self.logger.record(
-                f"meta/{label}_return", safe_mean([r for task in rollouts.episode_returns for r in task])
-            )
-            self.logger.record(
-                f"meta/{label}_success", safe_mean([s for task in rollouts.episode_successes for s in task])
-            )
-            self.logger.record(f"meta/{label}_loss", float(phase.policy_loss.mean()))
-        by_family: dict[str, list[float]] = defaultdict(list)
-        for name, successes in zip(last.rollouts.task_names, last.rollouts.episode_successes, strict=True):
-            if name is not None:
-                by_family[name].extend(successes)
-        for name, successes in sorted(by_family.items()):
-            self.logger.record(f"meta/post_adapt_success/{name}", safe_mean(successes))
+        for key, value in meta_statistics(self._phases[0], self._phases[-1]).items():
+            self.logger.record(key, value)
 
     def learn(
         self: SelfMAMLTRPO,
@@ -532,49 +460,3 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def steps_per_iteration(self) -> int:
         """Env steps of one meta-iteration: ``meta_batch_size * n_steps * (num_inner_steps + 1)``."""
         return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)
-
-
-def _check_hyperparameters(args: dict[str, Any]) -> None:
-    """Refuse out-of-range hyperparameters before anything is built, saying what is allowed."""
-    positive_ints = (
-        "meta_batch_size",
-        "episodes_per_task",
-        "num_inner_steps",
-        "cg_max_steps",
-        "line_search_max_iter",
-        "batch_size",
-    )
-    for name in positive_ints:
-        value = args[name]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    if args["n_steps"] is not None and (not isinstance(args["n_steps"], (int, np.integer)) or args["n_steps"] < 1):
-        raise ValueError(
-            f"n_steps must be None (from the env's episode limit) or an integer >= 1, got {args['n_steps']!r}"
-        )
-    if (
-        isinstance(args["n_critic_updates"], bool)
-        or not isinstance(args["n_critic_updates"], (int, np.integer))
-        or args["n_critic_updates"] < 0
-    ):
-        raise ValueError(f"n_critic_updates must be an integer >= 0, got {args['n_critic_updates']!r}")
-    for name in ("inner_lr", "target_kl"):
-        if not (isinstance(args[name], (int, float)) and np.isfinite(args[name]) and args[name] > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {args[name]!r}")
-    if not (isinstance(args["cg_damping"], (int, float)) and args["cg_damping"] >= 0):
-        raise ValueError(f"cg_damping must be a number >= 0, got {args['cg_damping']!r}")
-    if not 0 < args["line_search_shrinking_factor"] < 1:
-        raise ValueError(
-            f"line_search_shrinking_factor must be in (0, 1), got {args['line_search_shrinking_factor']!r}"
-        )
-    for name in ("gamma", "gae_lambda"):
-        if not 0 <= args[name] <= 1:
-            raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
-    if args["baseline"] not in ("value", "linear"):
-        raise ValueError(f"baseline must be 'value' or 'linear', got {args['baseline']!r}")
-    if args["n_workers"] is not None and (
-        not isinstance(args["n_workers"], (int, np.integer)) or args["n_workers"] < 1
-    ):
-        raise ValueError(f"n_workers must be None (all usable cores) or an integer >= 1, got {args['n_workers']!r}")
-    if args["use_sde"]:
-        raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")

@@ -96,6 +96,17 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--no-progress-bar", action="store_true", help="no progress bar (e.g. for batch jobs)")
 
 
+def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", type=Path, help=what)
+    where.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the run in DIR from its newest checkpoint, with the configuration and seed it was started with",
+    )
+
+
 def _config(args: argparse.Namespace) -> ExperimentConfig:
     base = CONFIGS["smoke" if getattr(args, "smoke", False) else args.config]
     overrides = {
@@ -119,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="meta-train, with held-out evaluations, checkpoints and logs in --out",
         description="Meta-train MAML-TRPO on ML10's training families.",
     )
-    train.add_argument("--out", type=Path, required=True, help="run directory (logs, checkpoints, model.zip)")
+    _run_directory_options(train, "run directory (logs, checkpoints, model.zip)")
     _training_options(train)
 
     reproduce = commands.add_parser(
@@ -128,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train with the paper's configuration, evaluate held-out adaptation over 0-3 steps against an "
         "untrained baseline, and write fig1-fig5, results.json and results.md into --out.",
     )
-    reproduce.add_argument("--out", type=Path, required=True, help="run directory")
+    _run_directory_options(reproduce, "run directory")
     reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
     _training_options(reproduce)
 
@@ -177,11 +188,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             from sb3_maml import experiment
 
-            config = _config(args)
-            if args.command == "train":
-                experiment.train(args.out, config, args.seed, progress_bar=not args.no_progress_bar)
+            resume = args.resume is not None
+            if resume:
+                config, seed = experiment.load_run(args.resume)
+                experiment.newest_checkpoint(args.resume / "checkpoints")  # fail now, not after set-up
+                out = args.resume
             else:
-                experiment.reproduce(args.out, config, args.seed, progress_bar=not args.no_progress_bar)
+                config, seed, out = _config(args), args.seed, args.out
+            run = experiment.train if args.command == "train" else experiment.reproduce
+            run(out, config, seed, progress_bar=not args.no_progress_bar, resume=resume)
     except (FileNotFoundError, ValueError, TypeError) as error:
         log.error("%s", error)
         return 2

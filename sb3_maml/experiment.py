@@ -16,11 +16,19 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
-from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, configure
 
 from sb3_maml.callbacks import MetaEvalCallback, write_json_atomic
+from sb3_maml.checkpoints import (
+    IterationCheckpoint,
+    ResumedCSVOutputFormat,
+    newest_checkpoint,
+    save_atomically,
+    truncated_history,
+)
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
@@ -94,47 +102,57 @@ def _versions() -> dict[str, str]:
     return {p: metadata.version(p) for p in packages} | {"python": platform.python_version()}
 
 
-def train(out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True) -> MAMLTRPO:
-    """Meta-train with held-out evaluations every ``eval_freq`` iterations; logs and checkpoints go to ``out``."""
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(
-        out / "config.json",
-        {
-            "config": dataclasses.asdict(config),
-            "seed": seed,
-            "versions": _versions(),
-            "started": time.ctime(),
-        },
-    )
+def train(
+    out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True, resume: bool = False
+) -> MAMLTRPO:
+    """Meta-train with held-out evaluations every ``eval_freq`` iterations; logs and checkpoints go to ``out``.
+
+    With ``resume``, continue ``out`` from its newest checkpoint (with the configuration and seed it was
+    started with): the result is the same as that of an uninterrupted run.
+    """
+    # One thread outside the outer step: small networks gain nothing from more, and a fixed count keeps
+    # float reductions, hence results, the same on every machine and across a resume.
+    th.set_num_threads(1)
     env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
-    model = MAMLTRPO("MlpPolicy", env, seed=seed, **config.model_kwargs())
-    model.set_logger(configure(str(out), ["csv", "tensorboard"]))
-    calls_per_iteration = model.steps_per_iteration // model.n_envs  # callbacks run once per VecEnv step
-    callbacks = CallbackList(
-        [
-            MetaEvalCallback(
-                gym.make(config.eval_env, max_episode_steps=config.max_episode_steps),
-                eval_freq=config.eval_freq,
-                n_tasks=config.eval_tasks,
-                adaptation_steps=config.num_inner_steps,
-                episodes_per_step=config.eval_episodes,
-                seed=seed,
-                history_path=out / "eval_history.json",
-                best_model_save_path=out,
-            ),
-            CheckpointCallback(
-                config.checkpoint_freq * calls_per_iteration, str(out / "checkpoints"), name_prefix="maml"
-            ),
-        ]
+    history_path = out / "eval_history.json"
+    if resume:
+        checkpoint = newest_checkpoint(out / "checkpoints")
+        model = MAMLTRPO.load(checkpoint, env=env)
+        done = model._n_updates
+        history = truncated_history(history_path, done)
+        formats = [ResumedCSVOutputFormat(str(out / "progress.csv"), done), TensorBoardOutputFormat(str(out))]
+        model.set_logger(Logger(str(out), formats))
+        logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(
+            out / "config.json",
+            {"config": dataclasses.asdict(config), "seed": seed, "versions": _versions(), "started": time.ctime()},
+        )
+        model = MAMLTRPO("MlpPolicy", env, seed=seed, **config.model_kwargs())
+        model.set_logger(configure(str(out), ["csv", "tensorboard"]))
+        history = []
+    evaluations = MetaEvalCallback(
+        gym.make(config.eval_env, max_episode_steps=config.max_episode_steps),
+        eval_freq=config.eval_freq,
+        n_tasks=config.eval_tasks,
+        adaptation_steps=config.num_inner_steps,
+        episodes_per_step=config.eval_episodes,
+        seed=seed,
+        history_path=history_path,
+        best_model_save_path=out,
     )
-    logger.info(
-        "training %d iterations (%s env steps) into %s",
-        config.iterations,
-        f"{config.iterations * model.steps_per_iteration:,}",
-        out,
+    evaluations.history = history
+    evaluations.best_success = max(
+        (float(np.mean(np.asarray(h["result"]["success"])[:, -1])) for h in history), default=-1.0
     )
-    model.learn(config.iterations * model.steps_per_iteration, callback=callbacks, progress_bar=progress_bar)
-    model.save(out / "model.zip")
+    callbacks = CallbackList([evaluations, IterationCheckpoint(out / "checkpoints", every=config.checkpoint_freq)])
+    total = config.iterations * model.steps_per_iteration
+    logger.info("training to %d iterations (%s env steps) in %s", config.iterations, f"{total:,}", out)
+    model.learn(
+        total - model.num_timesteps, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=not resume
+    )
+    save_atomically(model, out / "model.zip")
     return model
 
 
@@ -174,11 +192,12 @@ def final_evaluation(
     return results
 
 
-def reproduce(out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True) -> dict[str, Any]:
+def reproduce(
+    out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True, resume: bool = False
+) -> dict[str, Any]:
     """The paper's whole experiment: train, evaluate, draw the five figures, write the tables."""
-    th.set_num_threads(1)  # small networks: more threads cost more than they give on a loaded machine
     start = time.perf_counter()
-    model = train(out, config, seed, progress_bar)
+    model = train(out, config, seed, progress_bar, resume)
     final_evaluation(model, out, config, seed)
     results = make_report(out)
     results["total_wall_clock_s"] = time.perf_counter() - start
@@ -187,7 +206,12 @@ def reproduce(out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: 
     return results
 
 
-def load_config(out: Path) -> ExperimentConfig:
-    """The configuration a run directory was trained with."""
-    data = json.loads((out / "config.json").read_text())["config"]
-    return ExperimentConfig(**data)
+def load_run(out: Path) -> tuple[ExperimentConfig, int]:
+    """The configuration and seed a run directory was started with.
+
+    :raises FileNotFoundError: if ``out`` is not a run directory.
+    """
+    if not (out / "config.json").is_file():
+        raise FileNotFoundError(f"{out} is not a run directory (no config.json): nothing to resume")
+    data = json.loads((out / "config.json").read_text())
+    return ExperimentConfig(**data["config"]), int(data["seed"])

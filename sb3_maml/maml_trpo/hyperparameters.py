@@ -1,8 +1,9 @@
-"""Checks of MAMLTRPO's arguments, run before anything is built, with messages that say what is allowed."""
+"""MAMLTRPO's argument checks (run before anything is built, saying what is allowed) and its RNG helpers."""
 
 from __future__ import annotations
 
 import contextlib
+import random
 from collections.abc import Iterator
 from typing import Any
 
@@ -65,3 +66,19 @@ def torch_threads(n: int) -> Iterator[None]:
         yield
     finally:
         th.set_num_threads(previous)
+
+
+def capture_rng_states() -> dict[str, Any]:
+    """The states of the global generators SB3 seeds: torch, numpy's legacy global and Python's ``random``."""
+    return {
+        "torch": th.get_rng_state(),
+        "numpy": np.random.get_state(),  # noqa: NPY002  # the legacy global is what SB3 seeds
+        "python": random.getstate(),
+    }
+
+
+def restore_rng_states(states: dict[str, Any]) -> None:
+    """Put the global generators back as :func:`capture_rng_states` found them."""
+    th.set_rng_state(states["torch"])
+    np.random.set_state(states["numpy"])  # noqa: NPY002
+    random.setstate(states["python"])

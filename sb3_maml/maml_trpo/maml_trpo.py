@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import io
 import pathlib
+import pickle
 import time
 import warnings
+import zipfile
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
@@ -25,7 +27,12 @@ from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
 from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
-from sb3_maml.maml_trpo.hyperparameters import check_hyperparameters, torch_threads
+from sb3_maml.maml_trpo.hyperparameters import (
+    capture_rng_states,
+    check_hyperparameters,
+    restore_rng_states,
+    torch_threads,
+)
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.sampling import ProcessSampler, Rollouts, Sampler, StopCollection, VecEnvSampler, usable_cores
@@ -229,6 +236,17 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler", "_phases", "_task_source"]
 
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
+        """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
+        exactly as the saved one would have (torch, numpy and Python's generators, the task stream)."""
+        self._rng_states = capture_rng_states()
+        if self._task_source is not None:
+            self._task_source_state = self._task_source.np_random.bit_generator.state
+        try:
+            super().save(path, exclude, include)
+        finally:
+            del self._rng_states
+
     @classmethod
     def load(
         cls: type[SelfMAMLTRPO],
@@ -245,7 +263,22 @@ class MAMLTRPO(OnPolicyAlgorithm):
             env = gym.make(env)
         if env is not None:
             check_task_env(env)
-        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        if isinstance(path, (str, pathlib.Path)) and pathlib.Path(path).is_file() and not zipfile.is_zipfile(path):
+            raise ValueError(
+                f"cannot load a MAMLTRPO model from {path}: the file is truncated or corrupted (not a zip)"
+            )
+        try:
+            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except (zipfile.BadZipFile, EOFError, pickle.UnpicklingError, KeyError, RuntimeError) as error:
+            where = path if isinstance(path, (str, pathlib.Path)) else "the given file object"
+            raise ValueError(
+                f"cannot load a MAMLTRPO model from {where}: the file is truncated or corrupted "
+                f"({type(error).__name__}: {error})"
+            ) from error
+        states = model.__dict__.pop("_rng_states", None)
+        if states is not None:  # SB3's load reseeded the generators; put them back as they were at save
+            restore_rng_states(states)
+        return model
 
     # -- sampling ----------------------------------------------------------------------------------------
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
@@ -261,6 +294,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
             source = env_factory(self.env.envs[0])()
             source.reset(seed=self.seed)
             self._task_source = source.unwrapped
+            saved = getattr(self, "_task_source_state", None)
+            if saved is not None:  # a loaded model continues its task stream
+                self._task_source.np_random.bit_generator.state = saved
         if self._task_source is not None:
             return list(self._task_source.sample_tasks(n_tasks))
         return self.env.env_method("sample_tasks", n_tasks, indices=[0])[0]
@@ -274,11 +310,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :return: False if a callback stopped training.
         """
         start = time.perf_counter()
-        tasks = self.sample_tasks()
-        params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
         self._phases = []
         for phase in range(self.num_inner_steps + 1):
             callback.on_rollout_start()
+            if phase == 0:  # after the callbacks, so that a checkpoint saved there precedes every draw
+                tasks = self.sample_tasks()
+                theta = adaptation.actor_parameters(self.policy, self._actor_names)
+                params = adaptation.batch_parameters(theta, len(tasks))
             try:
                 rollouts = self.sampler.collect(
                     tasks, params, n_rollout_steps, self._step_hook(callback), self._phase_seed()
@@ -437,9 +475,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
     ) -> SelfMAMLTRPO:
         """Meta-train until ``total_timesteps`` env steps (pre- and post-adaptation) have been taken.
 
-        Logs are dumped after each iteration's outer step, so every row holds one whole meta-iteration.
+        Logs are dumped after each iteration's outer step, so every row holds one whole meta-iteration;
+        ``time/iterations`` counts outer steps over the model's whole life, so it continues after a resume.
         """
-        iteration = 0
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
@@ -448,11 +486,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
         while self.num_timesteps < total_timesteps:
             if not self.collect_rollouts(self.env, callback, None, self.n_steps):
                 break
-            iteration += 1
             self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
             self.train()
-            if log_interval is not None and iteration % log_interval == 0:
-                self.dump_logs(iteration)
+            if log_interval is not None and self._n_updates % log_interval == 0:
+                self.dump_logs(self._n_updates)
         callback.on_training_end()
         return self
 

@@ -55,7 +55,10 @@ def _worker(conn: Connection, payload: bytes) -> None:
     envs: list[gym.Env] = []
     sampler: VecEnvSampler | None = None
     while True:
-        command, data = conn.recv()
+        try:
+            command, data = conn.recv()
+        except (EOFError, OSError):  # the main process is gone
+            return
         if command == "close":
             for env in envs:
                 env.close()
@@ -68,10 +71,13 @@ def _worker(conn: Connection, payload: bytes) -> None:
             if sampler is None or sampler.env.num_envs != len(tasks):
                 sampler = VecEnvSampler(DummyVecEnv([_returns(e) for e in envs[: len(tasks)]]), policy)
             torch_params = {k: th.as_tensor(v) for k, v in params.items()}
-            rollouts = sampler.collect(tasks, torch_params, n_steps, lambda *_: True, seed)
-            conn.send(("ok", rollouts))
+            reply: tuple[str, Any] = ("ok", sampler.collect(tasks, torch_params, n_steps, lambda *_: True, seed))
         except Exception as error:  # report, keep serving: the main process decides
-            conn.send(("error", f"{type(error).__name__}: {error}"))
+            reply = ("error", f"{type(error).__name__}: {error}")
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, OSError):  # the main process is gone
+            return
 
 
 def _returns(env: gym.Env) -> Callable[[], gym.Env]:

@@ -1,0 +1,133 @@
+"""Checkpoints that survive a crash, and resuming a run directory from its newest one.
+
+A checkpoint is the model's zip (policy, optimizer, value function, iteration count, and every random
+state: torch, numpy, Python, the task stream and the per-task sampling stream). It is written to a
+temporary file, fsynced and renamed, so a crash during a save leaves the previous checkpoint whole.
+Resuming truncates ``progress.csv`` and the evaluation history back to the checkpoint's iteration, so
+the continued logs have neither duplicated nor missing rows.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import CSVOutputFormat
+
+if TYPE_CHECKING:
+    from sb3_maml.maml_trpo import MAMLTRPO
+
+CHECKPOINT_PATTERN = re.compile(r"maml_(\d+)_iterations\.zip$")
+
+
+def checkpoint_path(directory: Path, iteration: int) -> Path:
+    return directory / f"maml_{iteration:05d}_iterations.zip"
+
+
+def save_atomically(model: MAMLTRPO, path: Path) -> None:
+    """Save ``model`` to ``path`` through a temporary file, fsync and rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    os.close(handle)
+    try:
+        model.save(tmp)
+        _fsync(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    _fsync(path.parent)  # the rename itself reaches the disk
+
+
+def _fsync(path: str | Path) -> None:
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+def newest_checkpoint(directory: Path) -> Path:
+    """The checkpoint with the most iterations in ``directory``.
+
+    :raises FileNotFoundError: if there is none, saying where it looked.
+    """
+    found = sorted(
+        (int(m.group(1)), p)
+        for p in directory.glob("maml_*_iterations.zip")
+        if (m := CHECKPOINT_PATTERN.search(p.name))
+    )
+    if not found:
+        raise FileNotFoundError(f"no checkpoint (maml_*_iterations.zip) in {directory}: nothing to resume")
+    return found[-1][1]
+
+
+class IterationCheckpoint(BaseCallback):
+    """Save an atomic checkpoint every ``every`` meta-iterations (after the outer step) and at the end.
+
+    :param directory: where ``maml_<iteration>_iterations.zip`` files go.
+    :param every: iterations between checkpoints.
+    :param keep: how many of the newest checkpoints to keep (older ones are deleted); 0 keeps all.
+    """
+
+    def __init__(self, directory: str | Path, every: int = 10, keep: int = 0, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if every < 1 or keep < 0:
+            raise ValueError(f"every must be >= 1 and keep >= 0, got {every} and {keep}")
+        self.directory, self.every, self.keep = Path(directory), every, keep
+        self._saved_at: int | None = None
+
+    def _on_rollout_start(self) -> None:
+        iteration = self.model._n_updates
+        if iteration and iteration % self.every == 0:
+            self.save(iteration)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self.save(self.model._n_updates)
+
+    def save(self, iteration: int) -> None:
+        if iteration == self._saved_at:
+            return
+        save_atomically(cast("MAMLTRPO", self.model), checkpoint_path(self.directory, iteration))
+        self._saved_at = iteration
+        if self.keep:
+            old = sorted(self.directory.glob("maml_*_iterations.zip"))[: -self.keep]
+            for path in old:
+                path.unlink()
+
+
+class ResumedCSVOutputFormat(CSVOutputFormat):
+    """SB3's csv log, continuing an existing ``progress.csv`` from the rows up to ``iteration``."""
+
+    def __init__(self, filename: str, iteration: int) -> None:
+        rows, header = [], []
+        if os.path.exists(filename):
+            with open(filename, newline="") as f:
+                reader = csv.reader(f)
+                header = next(reader, [])
+                column = header.index("time/iterations") if "time/iterations" in header else None
+                rows = [r for r in reader if column is None or (r[column] and int(float(r[column])) <= iteration)]
+        super().__init__(filename)  # opens the file for writing, empty
+        if header:
+            writer = csv.writer(self.file, lineterminator="\n")
+            writer.writerow(header)
+            writer.writerows(rows)
+            self.file.flush()
+            self.keys = list(header)
+
+
+def truncated_history(path: Path, iteration: int) -> list[dict[str, Any]]:
+    """The evaluation history of a run up to, not including, ``iteration`` (which will be evaluated again)."""
+    if not path.is_file():
+        return []
+    return [entry for entry in json.loads(path.read_text()) if entry["iteration"] < iteration]

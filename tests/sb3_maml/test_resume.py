@@ -1,0 +1,124 @@
+"""Exact resume through the Python API: an interrupted, saved and reloaded run ends where a straight one does."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch as th
+
+from sb3_maml import MAMLTRPO
+from tests.sb3_maml.conftest import TINY, point_nav
+
+
+def tiny(**overrides: object) -> MAMLTRPO:
+    return MAMLTRPO("MlpPolicy", point_nav(), seed=0, **{**TINY, **overrides})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("baseline", ["value", "linear"])
+def test_two_plus_two_iterations_equal_four(tmp_path: Path, baseline: str) -> None:
+    straight = tiny(baseline=baseline)
+    straight.learn(4 * straight.steps_per_iteration)
+
+    first = tiny(baseline=baseline)
+    first.learn(2 * first.steps_per_iteration)
+    first.save(tmp_path / "half.zip")
+    th.manual_seed(12345)  # whatever happens in between must not matter
+    resumed = MAMLTRPO.load(tmp_path / "half.zip", env=point_nav())
+    resumed.learn(2 * resumed.steps_per_iteration, reset_num_timesteps=False)
+
+    assert resumed.num_timesteps == straight.num_timesteps and resumed._n_updates == 4
+    for key, value in straight.policy.state_dict().items():
+        assert th.equal(resumed.policy.state_dict()[key], value), key
+
+
+RUN = [
+    "--config",
+    "smoke",
+    "--iterations",
+    "6",
+    "--episodes-per-task",
+    "4",
+    "--checkpoint-freq",
+    "1",
+    "--eval-freq",
+    "2",
+    "--no-progress-bar",
+]
+
+
+def iterations_logged(run: Path) -> list[int]:
+    import csv
+
+    with open(run / "progress.csv", newline="") as f:
+        return [int(float(row["time/iterations"])) for row in csv.DictReader(f)]
+
+
+def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path) -> None:
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from sb3_maml.cli import main
+
+    straight, killed = tmp_path / "straight", tmp_path / "killed"
+    assert main(["train", "--out", str(straight), *RUN]) == 0
+
+    process = subprocess.Popen([sys.executable, "-m", "sb3_maml.cli", "train", "--out", str(killed), *RUN])
+    deadline = time.time() + 300
+    while not list((killed / "checkpoints").glob("maml_00002_*.zip")) and time.time() < deadline:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not (killed / "model.zip").exists(), "the run finished before it could be killed"
+
+    assert main(["train", "--resume", str(killed)]) == 0
+    a = MAMLTRPO.load(straight / "model.zip")
+    b = MAMLTRPO.load(killed / "model.zip")
+    for key, value in a.policy.state_dict().items():
+        assert th.equal(b.policy.state_dict()[key], value), key
+    assert iterations_logged(killed) == [1, 2, 3, 4, 5, 6] == iterations_logged(straight)
+    history = [h["iteration"] for h in json.loads((killed / "eval_history.json").read_text())]
+    assert history == [0, 2, 4, 6]
+
+
+def test_resume_without_a_checkpoint_is_refused(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    from sb3_maml.cli import main
+
+    assert main(["train", "--resume", str(tmp_path)]) == 2
+    assert "not a run directory" in caplog.text
+    (tmp_path / "config.json").write_text('{"config": {}, "seed": 0}')
+    assert main(["train", "--resume", str(tmp_path)]) == 2
+    assert "no checkpoint" in caplog.text
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage"])
+def test_a_damaged_checkpoint_names_the_file(tmp_path: Path, damage: str) -> None:
+    model = tiny()
+    path = tmp_path / "model.zip"
+    model.save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2] if damage == "truncate" else b"not a zip file at all")
+    with pytest.raises(ValueError, match=r"model\.zip.*truncated or corrupted"):
+        MAMLTRPO.load(path)
+
+
+def test_checkpoints_are_written_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from sb3_maml.checkpoints import save_atomically
+
+    model = tiny()
+    path = tmp_path / "maml_00001_iterations.zip"
+    save_atomically(model, path)
+    good = path.read_bytes()
+
+    def crash(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt  # a crash in the middle of a save
+
+    monkeypatch.setattr(MAMLTRPO, "save", crash)
+    with pytest.raises(KeyboardInterrupt):
+        save_atomically(model, path)
+    assert path.read_bytes() == good
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no temporary file left behind

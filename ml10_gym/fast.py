@@ -11,7 +11,10 @@ identical to the stock classes', bit for bit (``tests/ml10_gym/test_fast.py`` ch
 - quaternions use the algorithm of scipy's ``from_matrix`` (Shepperd's method, then division by the norm
   summed left to right), on Python floats, for the proper orthonormal matrices MuJoCo produces; any other
   matrix is handed to scipy itself;
-- the per-step observation is assembled by slicing instead of ``np.split`` and ``np.hstack``.
+- the per-step observation is assembled by slicing instead of ``np.split`` and ``np.hstack``;
+- from the second reset of a task on, ``reset`` skips the stock code's first ``reset_model``, whose
+  simulation ``mj_resetData`` erases before the second (it matters only for the model fields it sets when
+  the task changes), which halves the cost of those resets.
 
 Nothing in Metaworld is patched: :func:`fast_env_class` returns a subclass, and the stock classes keep
 their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
@@ -98,6 +101,29 @@ class FastSawyerMixin:
             addresses = contact.efc_address[with_object & ((geom1 == pad) | (geom2 == pad))]
             forces.append(sum(self.data.efc_force[a] for a in addresses))  # the stock order of summation
         return bool(forces[0] > 0 and forces[1] > 0)
+
+    def set_task(self, task: Any) -> None:
+        super().set_task(task)  # type: ignore[misc]
+        self._model_set_for_task = False
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Stock Metaworld runs ``reset_model()`` twice: once, then ``mj_resetData`` and again. The first run
+        matters only through the model fields it sets for the task (some envs move bodies there), so it is
+        skipped once those are in place, that is from the second reset of a task on."""
+        if not self._model_set_for_task:
+            self._model_set_for_task = True
+            return super().reset(seed=seed, options=options)  # type: ignore[misc]
+        from gymnasium.envs.mujoco import MujocoEnv
+
+        self.curr_path_length = 0
+        obs, info = MujocoEnv.reset(self, seed=seed, options=options)  # type: ignore[arg-type]
+        self._prev_obs = obs[:18].copy()
+        obs[18:36] = self._prev_obs
+        return obs.astype(np.float64), info
+
+    curr_path_length: int
+    _prev_obs: npt.NDArray[np.float64]
+    _model_set_for_task = False
 
     def _get_quat_objects(self) -> npt.NDArray[Any]:
         if self._quaternion_source is None:

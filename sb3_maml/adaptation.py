@@ -16,6 +16,7 @@ The value head never enters the action distribution and is left out.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Collection, Sequence
 from typing import cast
 
@@ -32,6 +33,7 @@ from torch.func import functional_call, vmap
 Params = dict[str, th.Tensor]
 
 SUPPORTED_DISTRIBUTIONS = (DiagGaussianDistribution, CategoricalDistribution)
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class _ActorOutput(nn.Module):
@@ -87,9 +89,12 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
 
     :param batched_params: tensors with a leading task dimension T (``log_std`` may be among them; it is
         not used here).
-    :param obs: observations of shape (T, N, *obs_shape) or (T, *obs_shape).
-    :return: outputs of shape (T, N, action_dim) or (T, action_dim).
+    :param obs: observations of shape (T, N, *obs_shape).
+    :return: outputs of shape (T, N, action_dim).
     """
+    plan = _mlp_plan(policy)
+    if plan is not None and all(f"{name}.weight" in batched_params for name, _ in plan if name):
+        return _batched_mlp(policy, plan, batched_params, obs)
     module = _ActorOutput(policy)
     prefixed = {f"policy.{name}": p for name, p in batched_params.items() if name != "log_std"}
 
@@ -97,6 +102,42 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
         return functional_call(module, task_params, (task_obs,), strict=False)
 
     return vmap(one_task)(prefixed, obs)
+
+
+def _mlp_plan(policy: ActorCriticPolicy) -> list[tuple[str, nn.Module]] | None:
+    """The actor path as (parameter prefix, module) steps, if it is parameter-free features, then Linear layers
+    and parameter-free activations (SB3's MlpPolicy); None for anything else."""
+    if any(True for _ in policy.pi_features_extractor.parameters()):
+        return None
+    steps: list[tuple[str, nn.Module]] = []
+    for name, module in policy.mlp_extractor.policy_net.named_children():
+        if isinstance(module, nn.Linear):
+            steps.append((f"mlp_extractor.policy_net.{name}", module))
+        elif any(True for _ in module.parameters()):
+            return None
+        else:
+            steps.append(("", module))
+    if not isinstance(policy.action_net, nn.Linear):
+        return None
+    return [*steps, ("action_net", policy.action_net)]
+
+
+def _batched_mlp(
+    policy: ActorCriticPolicy, plan: list[tuple[str, nn.Module]], batched_params: Params, obs: th.Tensor
+) -> th.Tensor:
+    """The MLP actor with one weight set per task, as batched matrix products (much faster than vmap)."""
+    n_tasks, n = obs.shape[:2]
+    features = cast(
+        th.Tensor, policy.extract_features(obs.reshape(n_tasks * n, *obs.shape[2:]), policy.pi_features_extractor)
+    )
+    x = features.to(batched_params[f"{plan[-1][0]}.weight"].dtype).reshape(n_tasks, n, -1)
+    for prefix, module in plan:
+        if prefix:
+            weight, bias = batched_params[f"{prefix}.weight"], batched_params[f"{prefix}.bias"]
+            x = th.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+        else:
+            x = module(x)
+    return x
 
 
 def action_distribution(
@@ -131,6 +172,13 @@ def log_prob(dist: Distribution, actions: th.Tensor) -> th.Tensor:
         return torch_dist.log_prob(actions).sum(dim=-1)
     logits = cast(th.distributions.Categorical, torch_dist).logits
     return torch_dist.log_prob(actions.long().reshape(actions.shape[: logits.dim() - 1]))
+
+
+def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Diagonal-Gaussian log-density summed over the last dimension, as SB3's, written out (also for
+    ``torch.func`` transforms, which SB3's distribution objects do not support)."""
+    std = log_std.exp()
+    return (-((actions - mean) ** 2) / (2 * std**2) - th.log(std) - LOG_SQRT_2PI).sum(dim=-1)
 
 
 def kl_per_sample(p: Distribution, q: Distribution) -> th.Tensor:

@@ -101,7 +101,8 @@ class AdaptationResult:
             task_names=list(data["task_names"]),
             returns=np.asarray(data["returns"], dtype=np.float64),
             success=np.asarray(data["success"], dtype=np.float64),
-            episodes=np.asarray(data["episodes"], dtype=np.int64),
+            # Results written before episode counts were recorded: every task had its episodes_per_step.
+            episodes=np.asarray(data.get("episodes", np.full(np.shape(data["returns"]), data["episodes_per_step"]))),
             episodes_per_step=int(data["episodes_per_step"]),
             seed=data.get("seed"),
             extra={k: v for k, v in data.items() if k not in known},

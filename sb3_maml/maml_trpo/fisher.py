@@ -18,7 +18,6 @@ the plain double-backward version it is tested against.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -31,13 +30,7 @@ from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.maml_trpo.trust_region import unflatten
 
-LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
-
-
-def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
-    """Diagonal-Gaussian log-density summed over the last dimension (as SB3's, written out for torch.func)."""
-    std = log_std.exp()
-    return (-((actions - mean) ** 2) / (2 * std**2) - th.log(std) - LOG_SQRT_2PI).sum(dim=-1)
+gaussian_log_prob = adaptation.gaussian_log_prob
 
 
 def categorical_log_prob(logits: th.Tensor, actions: th.Tensor) -> th.Tensor:

@@ -9,7 +9,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
@@ -73,18 +73,27 @@ class VecEnvSampler:
         episode_start = np.ones(n_envs, dtype=np.float32)
         running_return = np.zeros(n_envs)
         running_success = np.zeros(n_envs)
+        gaussian = isinstance(self.policy.action_dist, adaptation.DiagGaussianDistribution)
+        if gaussian:
+            std = params["log_std"].exp().unsqueeze(1)  # (envs, 1, A)
         for step in range(n_steps):
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.policy.device).unsqueeze(1)  # (envs, 1, *obs)
-                dist = adaptation.distribution(self.policy, params, obs_tensor)
-                actions = sample_with_noise(dist, noise[:, step].unsqueeze(1).to(self.policy.device))
-                log_probs = adaptation.log_prob(dist, actions)
+                step_noise = noise[:, step].unsqueeze(1).to(self.policy.device)
+                if gaussian:  # written out: a distribution object per step costs more than the policy
+                    mean = adaptation.actor_outputs(self.policy, params, obs_tensor)
+                    actions = mean + std * step_noise
+                    log_probs = adaptation.gaussian_log_prob(mean, params["log_std"].unsqueeze(1), actions)
+                else:
+                    dist = adaptation.distribution(self.policy, params, obs_tensor)
+                    actions = sample_with_noise(dist, step_noise)
+                    log_probs = adaptation.log_prob(dist, actions)
             actions_np = actions.squeeze(1).cpu().numpy()
             if isinstance(env.action_space, spaces.Box):
                 env_actions = np.clip(actions_np, env.action_space.low, env.action_space.high)
             else:
                 env_actions = actions_np.reshape(n_envs).astype(np.int64)
-            new_obs, rewards, dones, infos = env.step(env_actions)
+            new_obs, rewards, dones, infos = step_envs(env, env_actions)
 
             rows = slice(first, first + n_envs)
             out.observations[rows, step] = obs
@@ -109,3 +118,23 @@ class VecEnvSampler:
 
     def close(self) -> None:
         self.env.close()
+
+
+def step_envs(env: VecEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+    """``env.step(actions)``; for a DummyVecEnv, the same done by hand without its per-step deep copy of
+    every info dict (a tenth of a step's time with 20 ML10 envs)."""
+    if not isinstance(env, DummyVecEnv):
+        return env.step(actions)  # type: ignore[return-value]
+    observations, infos = [], []
+    rewards = np.zeros(env.num_envs, dtype=np.float32)
+    dones = np.zeros(env.num_envs, dtype=bool)
+    for j, sub_env in enumerate(env.envs):
+        obs, reward, terminated, truncated, info = sub_env.step(actions[j])
+        dones[j], rewards[j] = terminated or truncated, reward
+        if dones[j]:  # as DummyVecEnv does: keep the last observation, start the next episode
+            info["TimeLimit.truncated"] = truncated and not terminated
+            info["terminal_observation"] = obs
+            obs, _ = sub_env.reset()
+        observations.append(obs)
+        infos.append(info)
+    return np.stack(observations), rewards, dones, infos

@@ -21,7 +21,12 @@ def trajectory(env_cls: type, family: str, policy: str, steps: int = 500) -> lis
     obs, _ = env.reset()
     out = [obs]
     rng = np.random.default_rng(11)
-    for _ in range(steps):
+    for i in range(steps):
+        if i in (150, 300, 450):  # resets to another task, then twice to the same one
+            if i == 150:
+                env.set_task(ml10_gym.get_task(family, 8).to_metaworld())
+            obs, _ = env.reset()
+            out.append(obs)
         if policy == "random":
             action = rng.uniform(-1, 1, 4).astype(np.float32)
         else:
@@ -47,13 +52,18 @@ def test_identical_to_stock_metaworld(family: str, policy: str) -> None:
     fast = trajectory(fast_env_class(family), family, policy)
     np.testing.assert_array_equal(fast[0], stock[0])
     for i, (ours, theirs) in enumerate(zip(fast[1:], stock[1:], strict=True)):
+        if isinstance(ours, np.ndarray):  # the observation of a reset
+            np.testing.assert_array_equal(ours, theirs, err_msg=f"reset observation at {i}")
+            continue
         np.testing.assert_array_equal(ours[0], theirs[0], err_msg=f"observation at step {i}")
         assert ours[1:4] == theirs[1:4], f"reward/terminated/truncated at step {i}"
         assert ours[4].keys() == theirs[4].keys()
         for key in ours[4]:
             np.testing.assert_array_equal(ours[4][key], theirs[4][key], err_msg=f"info[{key!r}] at step {i}")
     if policy == "scripted":
-        assert max(step[4]["success"] for step in fast[1:]) == 1.0  # the comparison covered contact and success
+        assert (
+            max(step[4]["success"] for step in fast[1:] if isinstance(step, tuple)) == 1.0
+        )  # the comparison covered contact and success
 
 
 def test_quaternions_match_scipy_bit_for_bit() -> None:

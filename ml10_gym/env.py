@@ -58,9 +58,11 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     picks one at random (reproducibly for a given ``reset(seed=...)``).
 
     ``info`` holds Metaworld's per-step entries, with ``success`` as a float 0.0/1.0 every step and
-    ``task_name`` (the family). Through ``gym.make`` the :class:`~ml10_gym.wrappers.EpisodeSuccess` wrapper
-    adds ``is_success`` on the last step of every episode: 1.0 if the episode succeeded at *any* step, which
-    is what SB3 reads for ``rollout/success_rate``.
+    ``task_name`` (the family). If MuJoCo warns of an instability or the observation is not finite, the step
+    returns the last stable observation, reward 0 and ``truncated=True``, with ``info["sim_unstable"] = 1.0``.
+    Through ``gym.make`` the :class:`~ml10_gym.wrappers.EpisodeSuccess` wrapper adds ``is_success`` on the
+    last step of every episode: 1.0 if the episode succeeded at *any* step, which is what SB3 reads for
+    ``rollout/success_rate``.
 
     ``reset(seed=s)`` behaves like Metaworld's ``env.seed(s)`` followed by ``reset()`` (Metaworld's own
     ``reset`` ignores its seed); it also seeds ``np_random``, which :meth:`sample_tasks` draws from.
@@ -154,6 +156,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             env.set_task(task.to_metaworld())
             self._applied[task.family] = task
         obs, _ = env.reset()
+        self._last_obs = obs
         self._active, self._episode_task, self._episode_over = env, task, False
         return obs, {"task_name": task.family}
 
@@ -167,8 +170,15 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
         if not np.all(np.isfinite(action)):
             raise ValueError(f"action must be finite, got {action}")
+        warnings_before = int(self._active.data.warning.number.sum())
         obs, reward, terminated, truncated, info = self._active.step(action)
         info = dict(info)
+        if int(self._active.data.warning.number.sum()) > warnings_before or not np.all(np.isfinite(obs)):
+            # The simulation went unstable: as Metaworld's own guard intends, keep the last stable observation
+            # with no reward, and end the episode (the state cannot be trusted).
+            obs, reward, truncated = self._last_obs, 0.0, True
+            info["sim_unstable"] = 1.0
+        self._last_obs = obs
         info["success"] = float(info.get("success", 0.0))
         info["task_name"] = self._episode_task.family  # type: ignore[union-attr]  # set with _active
         terminated = bool(terminated) or (self.terminate_on_success and info["success"] > 0)

@@ -96,27 +96,34 @@ def make_phase_batch(
 
 def fit_value_network(
     policy: ActorCriticPolicy, phases: Sequence[PhaseBatch], epochs: int, batch_size: int, actor_names: Sequence[str]
-) -> float:
+) -> tuple[float, int]:
     """Regress the policy's value network on the GAE returns of every phase (Adam, shuffled minibatches).
 
     Only the value network moves: gradients of the actor's parameters are dropped, since the actor changes
-    only by the trust-region step. :return: the mean minibatch loss (NaN if there were none).
+    only by the trust-region step. A minibatch whose loss is not finite is skipped, so no NaN reaches the
+    weights. :return: the mean minibatch loss (NaN if there were none) and the number of skipped minibatches.
     """
     obs = th.cat([p.observations.reshape(-1, *p.observations.shape[2:]) for p in phases])
     returns = th.cat([p.returns.reshape(-1) for p in phases])
     actor = set(actor_names)
-    losses = []
+    losses, skipped = [], 0
     for _ in range(epochs):
         for batch in th.randperm(len(returns), device=returns.device).split(batch_size):
             loss = th.nn.functional.mse_loss(policy.predict_values(obs[batch]).flatten(), returns[batch])
+            if not bool(th.isfinite(loss)):
+                skipped += 1
+                continue
             policy.optimizer.zero_grad()
             loss.backward()
             for name, param in policy.named_parameters():
                 if name in actor:
                     param.grad = None
+            if not all(bool(th.isfinite(p.grad).all()) for p in policy.parameters() if p.grad is not None):
+                skipped += 1
+                continue
             policy.optimizer.step()
             losses.append(loss.item())
-    return float(np.mean(losses)) if losses else float("nan")
+    return (float(np.mean(losses)) if losses else float("nan")), skipped
 
 
 def meta_statistics(first: PhaseBatch, last: PhaseBatch) -> dict[str, float]:
@@ -128,6 +135,7 @@ def meta_statistics(first: PhaseBatch, last: PhaseBatch) -> dict[str, float]:
         out[f"meta/{label}_return"] = safe_mean([r for task in rollouts.episode_returns for r in task])
         out[f"meta/{label}_success"] = safe_mean([s for task in rollouts.episode_successes for s in task])
         out[f"meta/{label}_loss"] = float(phase.policy_loss.mean())
+        out[f"meta/{label}_unstable_steps"] = float(rollouts.unstable_steps)
     by_family: dict[str, list[float]] = defaultdict(list)
     for name, successes in zip(last.rollouts.task_names, last.rollouts.episode_successes, strict=True):
         if name is not None:

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml.maml_trpo.env_setup import episode_limit, prepare_task_env
@@ -156,6 +157,7 @@ def evaluate_adaptation(
         )
     n_tasks = len(tasks) if tasks is not None else n_tasks
     vec_env = env if isinstance(env, VecEnv) else prepare_task_env(env, n_tasks)
+    check_for_correct_spaces(vec_env, model.observation_space, model.action_space)
     n_steps = episodes_per_step * episode_limit(vec_env)
     with preserved_global_rngs():  # envs of users' may draw from the global generators
         chosen = list(tasks) if tasks is not None else sample_eval_tasks(vec_env, n_tasks, seed)

@@ -20,6 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
@@ -327,9 +328,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 callback.on_rollout_end()
             self._phases.append(self._phase_batch(rollouts))
             if phase < self.num_inner_steps:
-                params = self._inner_step(params, self._phases[-1])
+                params = self._finite_or_previous(self._inner_step(params, self._phases[-1]), params)
         self._record_meta_statistics()
         self.logger.record("time/sample_s", time.perf_counter() - start)
+        if isinstance(self._sampler, ProcessSampler):
+            self.logger.record("time/sampler_restarts", self._sampler.restarts)
         return True
 
     def _step_hook(self, callback: BaseCallback) -> Any:
@@ -369,7 +372,22 @@ class MAMLTRPO(OnPolicyAlgorithm):
             params = adaptation.batch_parameters(
                 adaptation.actor_parameters(self.policy, self._actor_names), rollouts.n_tasks
             )
-        return self._inner_step(params, self._phase_batch(rollouts))
+        return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts)), params)
+
+    def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
+        """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
+        previous ones (and the count goes to ``train/skipped_updates``), so no NaN ever acts in an env."""
+        finite = th.stack([th.isfinite(p).reshape(p.shape[0], -1).all(dim=1) for p in adapted.values()]).all(dim=0)
+        if bool(finite.all()):
+            return adapted
+        bad = int((~finite).sum())
+        self.skipped_updates += bad
+        warnings.warn(
+            f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        return {k: th.where(finite.view(-1, *([1] * (v.dim() - 1))), v, previous[k]) for k, v in adapted.items()}
 
     def adaptation_rollouts(
         self,
@@ -392,7 +410,12 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them), and the
             final adapted parameters, batched over the tasks.
         """
-        sampler = self.sampler if env is None else VecEnvSampler(prepare_task_env(env, len(tasks)), self.policy)
+        if env is None:
+            sampler = self.sampler
+        else:
+            vec_env = prepare_task_env(env, len(tasks))
+            check_for_correct_spaces(vec_env, self.observation_space, self.action_space)  # before any step
+            sampler = VecEnvSampler(vec_env, self.policy)
         params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
         steps = n_steps or self.n_steps
         base = self._phase_seed() if seed is None else seed
@@ -457,7 +480,17 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     def _fit_value_function(self) -> float:
         self._update_learning_rate(self.policy.optimizer)
-        return fit_value_network(self.policy, self._phases, self.n_critic_updates, self.batch_size, self._actor_names)
+        loss, skipped = fit_value_network(
+            self.policy, self._phases, self.n_critic_updates, self.batch_size, self._actor_names
+        )
+        if skipped:
+            self.skipped_updates += skipped
+            warnings.warn(
+                f"skipped {skipped} value-network minibatches with a non-finite loss or gradient",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return loss
 
     # -- logging and the learning loop -------------------------------------------------------------------
     def _record_meta_statistics(self) -> None:

@@ -32,6 +32,7 @@ class Rollouts:
     episode_returns: list[list[float]] = field(default_factory=list)  # undiscounted, per task
     episode_successes: list[list[float]] = field(default_factory=list)  # 1.0 if any step succeeded
     task_names: list[str | None] = field(default_factory=list)  # info["task_name"] where the env gives one
+    unstable_steps: int = 0  # steps whose observation was not finite or whose info said "sim_unstable"
 
     @property
     def n_tasks(self) -> int:
@@ -46,6 +47,7 @@ class Rollouts:
             episode_returns=[r for p in parts for r in p.episode_returns],
             episode_successes=[s for p in parts for s in p.episode_successes],
             task_names=[n for p in parts for n in p.task_names],
+            unstable_steps=sum(p.unstable_steps for p in parts),
         )
 
 

@@ -94,6 +94,11 @@ class VecEnvSampler:
             else:
                 env_actions = actions_np.reshape(n_envs).astype(np.int64)
             new_obs, rewards, dones, infos = step_envs(env, env_actions)
+            finite = np.isfinite(new_obs).reshape(n_envs, -1).all(axis=1)
+            for column in np.flatnonzero(~finite | np.array([bool(i.get("sim_unstable")) for i in infos])):
+                out.unstable_steps += 1
+                if not finite[column]:  # a user's env: keep NaNs out of the policy and the data
+                    new_obs[column] = np.nan_to_num(new_obs[column], nan=0.0, posinf=0.0, neginf=0.0)
 
             rows = slice(first, first + n_envs)
             out.observations[rows, step] = obs

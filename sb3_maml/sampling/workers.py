@@ -19,9 +19,12 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import logging
 import multiprocessing as mp
 import os
+import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -38,6 +41,7 @@ from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
 from sb3_maml.sampling.local import VecEnvSampler
 
 EnvFactory = Callable[[], gym.Env]
+logger = logging.getLogger(__name__)
 
 
 def usable_cores() -> int:
@@ -94,43 +98,88 @@ class ProcessSampler:
     :param start_method: multiprocessing start method; ``forkserver`` (the default where available) is safe
         with torch. As with SB3's SubprocVecEnv, scripts must guard their entry point with
         ``if __name__ == "__main__":``.
+    :param timeout: seconds a worker may take for one request before it counts as hung. A worker that dies
+        or hangs is restarted and its tasks are collected again from the same seeded streams, so the
+        results are those of a run without the fault; :attr:`restarts` counts the restarts.
     """
 
     def __init__(
-        self, env_factory: EnvFactory, policy: ActorCriticPolicy, n_workers: int, start_method: str | None = None
+        self,
+        env_factory: EnvFactory,
+        policy: ActorCriticPolicy,
+        n_workers: int,
+        start_method: str | None = None,
+        timeout: float = 600.0,
     ) -> None:
         if n_workers < 1:
             raise ValueError(f"n_workers must be >= 1, got {n_workers}")
+        if not timeout > 0:
+            raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
         method = start_method or ("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        context: Any = mp.get_context(method)
-        payload = cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu()))
-        self.n_workers = n_workers
+        self._context: Any = mp.get_context(method)
+        self._payload = cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu()))
+        self.n_workers, self.timeout, self.restarts = n_workers, timeout, 0
         self._conns: list[Connection] = []
-        self._processes = []
+        self._processes: list[Any] = []
         for rank in range(n_workers):
-            parent, child = context.Pipe()
-            process = context.Process(target=_worker, args=(child, payload), daemon=True, name=f"maml-sampler-{rank}")
-            process.start()
-            child.close()
-            self._conns.append(parent)
-            self._processes.append(process)
+            self._conns.append(None)  # type: ignore[arg-type]
+            self._processes.append(None)
+            self._start(rank)
+
+    def _start(self, rank: int) -> None:
+        parent, child = self._context.Pipe()
+        process = self._context.Process(
+            target=_worker, args=(child, self._payload), daemon=True, name=f"maml-sampler-{rank}"
+        )
+        process.start()
+        child.close()
+        self._conns[rank], self._processes[rank] = parent, process
+
+    def _restart(self, rank: int, why: str) -> None:
+        logger.warning("sampler worker %d %s: restarting it and collecting its tasks again", rank, why)
+        old = self._processes[rank]
+        if old.is_alive():
+            old.kill()
+        old.join(timeout=5)
+        self._conns[rank].close()
+        self._start(rank)
+        self.restarts += 1
+
+    def _request(self, rank: int, message: tuple[str, Any]) -> Any:
+        """Send ``message`` to worker ``rank`` and wait for its reply, restarting it if it dies or hangs."""
+        self._conns[rank].send(message)
+        started = time.monotonic()
+        while True:
+            conn, process = self._conns[rank], self._processes[rank]
+            if conn.poll(0.1):
+                try:
+                    status, result = conn.recv()
+                except (EOFError, OSError):  # died while answering
+                    self._restart(rank, "died")
+                else:
+                    if status != "ok":
+                        raise RuntimeError(f"a sampler worker failed: {result}")
+                    return result
+            elif not process.is_alive():
+                self._restart(rank, f"died (exit code {process.exitcode})")
+            elif time.monotonic() - started > self.timeout:
+                self._restart(rank, f"did not answer within {self.timeout:.0f} s")
+            else:
+                continue
+            self._conns[rank].send(message)
+            started = time.monotonic()
 
     def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int = 0) -> Rollouts:
         shares = np.array_split(np.arange(len(tasks)), self.n_workers)
-        busy = []
-        for conn, share in zip(self._conns, shares, strict=True):
+        messages = {}
+        for rank, share in enumerate(shares):
             if len(share) == 0:
                 continue
             first, last = int(share[0]), int(share[-1]) + 1
             numpy_params = {k: v[first:last].detach().cpu().numpy() for k, v in params.items()}
-            conn.send(("collect", (list(tasks[first:last]), numpy_params, n_steps, seed + first)))
-            busy.append(conn)
-        parts = []
-        for conn in busy:
-            status, result = conn.recv()
-            if status != "ok":
-                raise RuntimeError(f"a sampler worker failed: {result}")
-            parts.append(result)
+            messages[rank] = ("collect", (list(tasks[first:last]), numpy_params, n_steps, seed + first))
+        with ThreadPoolExecutor(len(messages)) as pool:  # wait on every worker at once
+            parts = list(pool.map(lambda item: self._request(*item), messages.items()))
         rollouts = Rollouts.concatenate(parts)
         replay_steps(rollouts, on_step)
         return rollouts

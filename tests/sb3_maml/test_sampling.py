@@ -91,3 +91,67 @@ def test_local_sampler_waves_match_one_wide_vec_env() -> None:
     waves = narrow.collect(tasks, params, 20, lambda *_: True, 5)
     np.testing.assert_array_equal(wide.observations, waves.observations)
     np.testing.assert_array_equal(wide.actions, waves.actions)
+
+
+def worker_sampler(n_workers: int = 2, timeout: float = 600.0, env_factory: Any = None) -> tuple[ProcessSampler, Any]:
+    policy = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY).policy
+    names = adaptation.actor_parameter_names(policy)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), 4)
+    factory = env_factory or (lambda: gym.make("MAML-PointNav-v0", max_episode_steps=10))
+    return ProcessSampler(factory, policy, n_workers, timeout=timeout), params
+
+
+TASKS = [(0.1, 0.2), (-0.3, 0.1), (0.4, -0.4), (0.0, 0.3)]
+
+
+def test_a_killed_worker_is_restarted_and_its_tasks_collected_again() -> None:
+    import os
+    import signal
+    import threading
+
+    reference_sampler, params = worker_sampler()
+    reference = reference_sampler.collect(TASKS, params, 200, lambda *_: True, 3)
+    reference_sampler.close()
+
+    sampler, params = worker_sampler()
+    victim = sampler._processes[1].pid
+    threading.Timer(0.05, os.kill, (victim, signal.SIGKILL)).start()  # dies mid-collection
+    rollouts = sampler.collect(TASKS, params, 200, lambda *_: True, 3)
+    assert sampler.restarts == 1 and sampler._processes[1].pid != victim
+    np.testing.assert_array_equal(rollouts.observations, reference.observations)
+    np.testing.assert_array_equal(rollouts.actions, reference.actions)
+    sampler.close()
+
+
+class HangsOnce(PointNavEnv):
+    """Hangs on its first step if a flag file exists (and removes it), as a stuck simulator would."""
+
+    flag = ""
+
+    def step(self, action: Any) -> Any:
+        import os
+        import time
+
+        if self.flag and os.path.exists(self.flag):
+            os.remove(self.flag)
+            time.sleep(60)
+        return super().step(action)
+
+
+def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
+    import time
+
+    flag = tmp_path / "hang"
+    flag.write_text("")
+
+    def factory() -> gym.Env:
+        env = HangsOnce()
+        env.flag = str(flag)
+        return gym.wrappers.TimeLimit(env, 10)
+
+    sampler, params = worker_sampler(n_workers=1, timeout=3.0, env_factory=factory)
+    start = time.monotonic()
+    rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 0)
+    assert time.monotonic() - start < 30 and sampler.restarts == 1
+    assert rollouts.observations.shape == (4, 20, 2)
+    sampler.close()

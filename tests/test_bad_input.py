@@ -1,0 +1,120 @@
+"""One case per row of docs/errors.md: each bad input gets the documented error, naming what was wrong."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.error import ResetNeeded
+
+import ml10_gym
+from sb3_maml import MAMLTRPO
+from sb3_maml.cli import main
+from sb3_maml.evaluation import evaluate_adaptation
+from tests.sb3_maml.conftest import TINY, point_nav
+
+TABLE = Path(__file__).parents[1] / "docs" / "errors.md"
+
+
+def tiny(**kwargs: object) -> MAMLTRPO:
+    return MAMLTRPO("MlpPolicy", point_nav(), **{**TINY, **kwargs})  # type: ignore[arg-type]
+
+
+def stepped_without_reset() -> None:
+    gym.make("ML10-reach-v0").step(np.zeros(4, dtype=np.float32))
+
+
+def saved_point_nav_model(tmp: Path) -> Path:
+    path = tmp / "model.zip"
+    tiny().save(path)
+    return path
+
+
+def corrupted(tmp: Path) -> Path:
+    path = saved_point_nav_model(tmp)
+    path.write_bytes(path.read_bytes()[:100])
+    return path
+
+
+CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]] = {
+    "unknown-family": (lambda tmp: gym.make("ML10-train-v0", families="door-closed"), ValueError, "lever-pull"),
+    "episode-limit": (lambda tmp: gym.make("ML10-reach-v0", max_episode_steps=501), ValueError, "between 1 and 500"),
+    "bad-action": (
+        lambda tmp: (env := gym.make("ML10-reach-v0"), env.reset(seed=0), env.step(np.full(4, np.nan))),
+        ValueError,
+        "finite",
+    ),
+    "step-before-reset": (lambda tmp: stepped_without_reset(), ResetNeeded, "reset"),
+    "foreign-task": (
+        lambda tmp: gym.make("ML10-reach-v0").unwrapped.set_task(ml10_gym.get_task("push", 0)),
+        ValueError,
+        "'push'.*reach",
+    ),
+    "not-a-meta-env": (lambda tmp: evaluate_adaptation(tiny(), "Pendulum-v1"), TypeError, "sample_tasks"),
+    "hyperparameter": (lambda tmp: tiny(inner_lr=-1.0), ValueError, "inner_lr must be a finite number > 0"),
+    "waves": (
+        lambda tmp: MAMLTRPO("MlpPolicy", _vec_env(3), meta_batch_size=4, episodes_per_task=1),
+        ValueError,
+        "meta_batch_size=4 must be a multiple of the VecEnv's num_envs=3",
+    ),
+    "no-episode-limit": (lambda tmp: MAMLTRPO("MlpPolicy", _bare_point_nav()), ValueError, "n_steps"),
+    "policy-space": (
+        lambda tmp: MAMLTRPO.load(saved_point_nav_model(tmp), env=gym.make("ML10-reach-v0")),
+        ValueError,
+        "spaces do not match",
+    ),
+    "corrupted-model": (lambda tmp: MAMLTRPO.load(corrupted(tmp)), ValueError, "model.zip.*truncated or corrupted"),
+    "cli-flag": (lambda tmp: _parse(["train", "--out", str(tmp), "--inner-lr", "-1"]), 2, "must be > 0.0"),
+    "resume-without-checkpoint": (lambda tmp: main(["train", "--resume", str(tmp)]), 2, "not a run directory"),
+    "evaluate-other-space": (
+        lambda tmp: main(["evaluate", str(saved_point_nav_model(tmp)), "--out", str(tmp / "e"), "--tasks", "1"]),
+        2,
+        "spaces do not match|Observation spaces",
+    ),
+}
+
+
+def _vec_env(n: int) -> object:
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([lambda: Monitor(point_nav())] * n)
+
+
+def _bare_point_nav() -> gym.Env:
+    from sb3_maml.envs import PointNavEnv
+
+    return PointNavEnv()
+
+
+def _parse(argv: list[str]) -> int:
+    from sb3_maml.cli import build_parser
+
+    try:
+        build_parser().parse_args(argv)
+    except SystemExit as exit_:
+        return int(exit_.code or 0)
+    return 0
+
+
+def test_the_table_and_the_cases_agree() -> None:
+    rows = re.findall(r"^\| ([a-z-]+) \|", TABLE.read_text(), flags=re.MULTILINE)
+    assert [row for row in rows if row not in ("id", "---")] == list(CASES)
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_refused_with_the_documented_error(
+    case: str, tmp_path: Path, capsys: pytest.CaptureFixture, caplog: pytest.LogCaptureFixture
+) -> None:
+    call, expected, message = CASES[case]
+    if isinstance(expected, int):
+        assert call(tmp_path) == expected
+        output = capsys.readouterr().err + caplog.text
+        assert re.search(message, output), output
+    else:
+        with pytest.raises(expected, match=message):
+            call(tmp_path)

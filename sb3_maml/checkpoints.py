@@ -3,8 +3,9 @@
 A checkpoint is the model's zip (policy, optimizer, value function, iteration count, and every random
 state: torch, numpy, Python, the task stream and the per-task sampling stream). It is written to a
 temporary file, fsynced and renamed, so a crash during a save leaves the previous checkpoint whole.
-Resuming truncates ``progress.csv`` and the evaluation history back to the checkpoint's iteration, so
-the continued logs have neither duplicated nor missing rows.
+Resuming truncates ``progress.csv`` and the evaluation history back to the checkpoint's iteration, and
+tells TensorBoard to purge the events logged past it, so the continued logs have neither duplicated nor
+missing rows.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import CSVOutputFormat
+from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -124,6 +125,16 @@ class ResumedCSVOutputFormat(CSVOutputFormat):
             writer.writerows(rows)
             self.file.flush()
             self.keys = list(header)
+
+
+class ResumedTensorBoardOutputFormat(TensorBoardOutputFormat):
+    """SB3's tensorboard log, hiding what a killed run logged past the checkpoint (TensorBoard's purge_step)."""
+
+    def __init__(self, folder: str, purge_step: int) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
+        self._is_closed = False
 
 
 def truncated_history(path: Path, iteration: int) -> list[dict[str, Any]]:

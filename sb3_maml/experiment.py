@@ -19,12 +19,13 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import CallbackList
-from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat, configure
+from stable_baselines3.common.logger import Logger, configure
 
 from sb3_maml.callbacks import MetaEvalCallback, write_json_atomic
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
     ResumedCSVOutputFormat,
+    ResumedTensorBoardOutputFormat,
     newest_checkpoint,
     save_atomically,
     truncated_history,
@@ -120,7 +121,10 @@ def train(
         model = MAMLTRPO.load(checkpoint, env=env)
         done = model._n_updates
         history = truncated_history(history_path, done)
-        formats = [ResumedCSVOutputFormat(str(out / "progress.csv"), done), TensorBoardOutputFormat(str(out))]
+        formats = [
+            ResumedCSVOutputFormat(str(out / "progress.csv"), done),
+            ResumedTensorBoardOutputFormat(str(out), purge_step=model.num_timesteps + 1),
+        ]
         model.set_logger(Logger(str(out), formats))
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:

@@ -83,6 +83,15 @@ def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path
     assert iterations_logged(killed) == [1, 2, 3, 4, 5, 6] == iterations_logged(straight)
     history = [h["iteration"] for h in json.loads((killed / "eval_history.json").read_text())]
     assert history == [0, 2, 4, 6]
+    assert tensorboard_steps(killed) == tensorboard_steps(straight)  # the killed run's extra events are purged
+
+
+def tensorboard_steps(run: Path) -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(run))
+    events.Reload()
+    return [event.step for event in events.Scalars("meta/post_adapt_success")]
 
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:

@@ -107,12 +107,15 @@ def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _overrides(args: argparse.Namespace) -> dict[str, object]:
+    """The configuration fields given on the command line."""
+    fields = dataclasses.fields(ExperimentConfig)
+    return {f.name: getattr(args, f.name) for f in fields if getattr(args, f.name, None) is not None}
+
+
 def _config(args: argparse.Namespace) -> ExperimentConfig:
     base = CONFIGS["smoke" if getattr(args, "smoke", False) else args.config]
-    overrides = {
-        f.name: getattr(args, f.name) for f in dataclasses.fields(base) if getattr(args, f.name, None) is not None
-    }
-    return dataclasses.replace(base, **overrides)
+    return dataclasses.replace(base, **_overrides(args))  # type: ignore[arg-type]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -189,6 +192,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             from sb3_maml import experiment
 
             resume = args.resume is not None
+            overrides = _overrides(args)
+            if resume and (overrides or getattr(args, "smoke", False)):
+                raise ValueError(
+                    f"--resume continues a run with the configuration it was started with; drop "
+                    f"{', '.join('--' + k.replace('_', '-') for k in overrides) or '--smoke'}"
+                )
             if resume:
                 config, seed = experiment.load_run(args.resume)
                 experiment.newest_checkpoint(args.resume / "checkpoints")  # fail now, not after set-up

@@ -102,6 +102,8 @@ def test_resume_without_a_checkpoint_is_refused(tmp_path: Path, caplog: pytest.L
     (tmp_path / "config.json").write_text('{"config": {}, "seed": 0}')
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no checkpoint" in caplog.text
+    assert main(["train", "--resume", str(tmp_path), "--iterations", "9"]) == 2
+    assert "drop --iterations" in caplog.text
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage"])

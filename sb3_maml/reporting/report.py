@@ -99,12 +99,16 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
     }
     sources = {}
     column = logs.inner_steps
+
+    def from_final(split: str, result: AdaptationResult, what: str) -> None:
+        step = min(column, result.adaptation_steps)
+        out["final_success_percent"][split] = 100 * result.mean_success(step)
+        out[f"{split}_families_percent"] = _percent_by_family(result, step)
+        sources[split] = f"final evaluation, {len(result.task_names)} {what} tasks, after {step} step(s)"
+
     test = logs.result("test", "maml")
     if test is not None:
-        column_test = min(column, test.adaptation_steps)
-        out["final_success_percent"]["test"] = 100 * test.mean_success(column_test)
-        out["test_families_percent"] = _percent_by_family(test, column_test)
-        sources["test"] = f"final evaluation, {len(test.task_names)} held-out tasks, after {column_test} step(s)"
+        from_final("test", test, "held-out")
     elif logs.history:
         last = AdaptationResult.from_dict(logs.history[-1]["result"])
         out["final_success_percent"]["test"] = 100 * last.mean_success(-1)
@@ -112,10 +116,7 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
         sources["test"] = f"last evaluation during training (after {logs.history[-1]['iteration']} iterations)"
     train = logs.result("train", "maml")
     if train is not None:
-        column_train = min(column, train.adaptation_steps)
-        out["final_success_percent"]["train"] = 100 * train.mean_success(column_train)
-        out["train_families_percent"] = _percent_by_family(train, column_train)
-        sources["train"] = f"final evaluation, {len(train.task_names)} training tasks, after {column_train} step(s)"
+        from_final("train", train, "training")
     elif logs.progress:
         tail = logs.progress[-TRAIN_SMOOTHING:]
         out["final_success_percent"]["train"] = 100 * float(

@@ -9,7 +9,6 @@ from typing import Any, Protocol
 import numpy as np
 import torch as th
 
-from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 
 StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
@@ -83,14 +82,9 @@ def action_noise(n_tasks: int, n_steps: int, noise_shape: tuple[int, ...], seed:
     return out
 
 
-def sample_with_noise(dist: adaptation.Distribution, noise: th.Tensor) -> th.Tensor:
-    """Actions from a batch of distributions with pre-drawn standard-normal ``noise``.
-
-    Gaussian: ``mean + std * noise``. Categorical: the Gumbel-max trick on ``-log(-log(Phi(noise)))``.
-    """
-    torch_dist = dist.distribution
-    if isinstance(dist, adaptation.DiagGaussianDistribution):
-        return torch_dist.mean + torch_dist.stddev * noise  # type: ignore[union-attr]
+def categorical_sample(logits: th.Tensor, noise: th.Tensor) -> th.Tensor:
+    """Categorical actions from pre-drawn standard-normal ``noise`` (one value per action), by the Gumbel-max
+    trick on ``-log(-log(Phi(noise)))``; returned as float, with a trailing singleton dimension."""
     uniform = th.special.ndtr(noise).clamp(1e-12, 1 - 1e-12)
     gumbel = -th.log(-th.log(uniform))
-    return (torch_dist.logits + gumbel).argmax(dim=-1, keepdim=True).to(th.float32)  # type: ignore[union-attr]
+    return (logits + gumbel).argmax(dim=-1, keepdim=True).to(th.float32)

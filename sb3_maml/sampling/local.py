@@ -13,7 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, sample_with_noise
+from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample
 
 
 class VecEnvSampler:
@@ -86,7 +86,7 @@ class VecEnvSampler:
                     log_probs = adaptation.gaussian_log_prob(mean, params["log_std"].unsqueeze(1), actions)
                 else:
                     dist = adaptation.distribution(self.policy, params, obs_tensor)
-                    actions = sample_with_noise(dist, step_noise)
+                    actions = categorical_sample(dist.distribution.logits, step_noise)  # type: ignore[union-attr]
                     log_probs = adaptation.log_prob(dist, actions)
             actions_np = actions.squeeze(1).cpu().numpy()
             if isinstance(env.action_space, spaces.Box):

@@ -56,6 +56,7 @@ def _worker(conn: Connection, payload: bytes) -> None:
     """A worker's loop: build envs on demand, collect what it is asked, until told to stop."""
     th.set_num_threads(1)
     factory, policy = cloudpickle.loads(payload)
+    conn.send(("ready", None))  # start-up (imports, unpickling) does not count against the timeout
     envs: list[gym.Env] = []
     sampler: VecEnvSampler | None = None
     while True:
@@ -98,7 +99,8 @@ class ProcessSampler:
     :param start_method: multiprocessing start method; ``forkserver`` (the default where available) is safe
         with torch. As with SB3's SubprocVecEnv, scripts must guard their entry point with
         ``if __name__ == "__main__":``.
-    :param timeout: seconds a worker may take for one request before it counts as hung. A worker that dies
+    :param timeout: seconds a worker may take for one request (its start-up not counted) before it counts
+        as hung. A worker that dies
         or hangs is restarted and its tasks are collected again from the same seeded streams, so the
         results are those of a run without the fault; :attr:`restarts` counts the restarts.
     """
@@ -157,6 +159,9 @@ class ProcessSampler:
                 except (EOFError, OSError):  # died while answering
                     self._restart(rank, "died")
                 else:
+                    if status == "ready":
+                        started = time.monotonic()
+                        continue
                     if status != "ok":
                         raise RuntimeError(f"a sampler worker failed: {result}")
                     return result

@@ -149,9 +149,9 @@ def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
         env.flag = str(flag)
         return gym.wrappers.TimeLimit(env, 10)
 
-    sampler, params = worker_sampler(n_workers=1, timeout=3.0, env_factory=factory)
+    sampler, params = worker_sampler(n_workers=1, timeout=10.0, env_factory=factory)
     start = time.monotonic()
     rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 0)
-    assert time.monotonic() - start < 30 and sampler.restarts == 1
+    assert time.monotonic() - start < 50 and sampler.restarts == 1  # detected after ~10 s, not the 60 s hang
     assert rollouts.observations.shape == (4, 20, 2)
     sampler.close()

@@ -15,6 +15,7 @@ import json
 import os
 import re
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
@@ -31,13 +32,20 @@ def checkpoint_path(directory: Path, iteration: int) -> Path:
     return directory / f"maml_{iteration:05d}_iterations.zip"
 
 
-def save_atomically(model: MAMLTRPO, path: Path) -> None:
-    """Save ``model`` to ``path`` through a temporary file, fsync and rename."""
+def replace_atomically(path: Path, write: Callable[[str], None]) -> None:
+    """Have ``write`` fill a temporary file beside ``path``, fsync it and rename it over ``path``.
+
+    A crash at any moment leaves either the old file or the new one, never half of one, and no temporary
+    file behind an exception. The file gets the usual permissions (``mkstemp`` would leave it 0600).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
     os.close(handle)
     try:
-        model.save(tmp)
+        write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         _fsync(tmp)
         os.replace(tmp, path)
     except BaseException:
@@ -45,6 +53,21 @@ def save_atomically(model: MAMLTRPO, path: Path) -> None:
             os.unlink(tmp)
         raise
     _fsync(path.parent)  # the rename itself reaches the disk
+
+
+def save_atomically(model: MAMLTRPO, path: Path) -> None:
+    """Save ``model`` to ``path`` atomically (:func:`replace_atomically`)."""
+    replace_atomically(path, model.save)
+
+
+def write_json_atomic(path: Path, data: Any) -> None:
+    """Write JSON atomically (:func:`replace_atomically`), so readers never see half a file."""
+
+    def write(tmp: str) -> None:
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=1)
+
+    replace_atomically(path, write)
 
 
 def _fsync(path: str | Path) -> None:

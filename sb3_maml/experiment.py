@@ -21,7 +21,7 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
-from sb3_maml.callbacks import MetaEvalCallback, write_json_atomic
+from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
     ResumedCSVOutputFormat,
@@ -29,6 +29,7 @@ from sb3_maml.checkpoints import (
     newest_checkpoint,
     save_atomically,
     truncated_history,
+    write_json_atomic,
 )
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
-from sb3_maml.callbacks import write_json_atomic
+from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
 from sb3_maml.reporting import figures
 

@@ -118,12 +118,17 @@ def test_a_damaged_checkpoint_names_the_file(tmp_path: Path, damage: str) -> Non
 
 
 def test_checkpoints_are_written_atomically(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+
     from sb3_maml.checkpoints import save_atomically
 
     model = tiny()
     path = tmp_path / "maml_00001_iterations.zip"
     save_atomically(model, path)
     good = path.read_bytes()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # readable as any file saved normally
 
     def crash(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt  # a crash in the middle of a save

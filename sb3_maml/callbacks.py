@@ -1,4 +1,5 @@
-"""MetaEvalCallback: held-out adaptation every few meta-iterations, logged and kept for the figures."""
+"""Callbacks: MetaEvalCallback (held-out adaptation every few meta-iterations, logged and kept for the figures)
+and the progress bar ``learn(progress_bar=True)`` shows."""
 
 from __future__ import annotations
 
@@ -7,12 +8,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
-from sb3_maml.maml_trpo.env_setup import prepare_task_env
+from sb3_maml.meta_env import meta_vec_env
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -73,7 +74,7 @@ class MetaEvalCallback(BaseCallback):
 
     def _init_callback(self) -> None:
         if self._eval_env is None:
-            self._eval_env = prepare_task_env(self.eval_env_spec, self.n_tasks)
+            self._eval_env = meta_vec_env(self.eval_env_spec, self.n_tasks)
 
     def _on_rollout_start(self) -> None:
         iteration = self.model._n_updates
@@ -123,3 +124,24 @@ class MetaEvalCallback(BaseCallback):
             100 * post,
         )
         return result
+
+
+class MetaProgressBarCallback(ProgressBarCallback):
+    """SB3's progress bar, counting the env steps each sampler step reports (``n_envs`` in the callback's locals:
+    the tasks stepped together), and closed by :meth:`close` when ``learn`` ends early (an exception, Ctrl-C), so
+    that no display is left open at interpreter exit."""
+
+    def _on_step(self) -> bool:
+        self.pbar.update(self.locals["n_envs"])
+        return True
+
+    def _on_training_end(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the bar if it is open (idempotent)."""
+        pbar = getattr(self, "pbar", None)
+        if pbar is not None:
+            pbar.refresh()
+            pbar.close()
+            del self.pbar

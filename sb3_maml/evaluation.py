@@ -27,7 +27,7 @@ import torch as th
 from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maml.maml_trpo.env_setup import episode_limit, prepare_task_env
+from sb3_maml.meta_env import episode_limit, meta_vec_env
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -145,7 +145,7 @@ def evaluate_adaptation(
     they were. The model's inner step (``inner_lr``, baseline, normalisation) is used unchanged.
 
     :param env: a meta-env id, env or VecEnv (for repeated evaluations, pass a VecEnv built once with
-        ``prepare_task_env`` to avoid rebuilding the envs).
+        ``meta_vec_env`` to avoid rebuilding the envs).
     :param episodes_per_step: episodes per task collected before each inner step and after the last; the
         steps per phase are this times the env's ``max_episode_steps``.
     :param tasks: evaluate these tasks instead of sampling ``n_tasks``.
@@ -156,7 +156,7 @@ def evaluate_adaptation(
             f"{episodes_per_step}, {n_tasks}"
         )
     n_tasks = len(tasks) if tasks is not None else n_tasks
-    vec_env = env if isinstance(env, VecEnv) else prepare_task_env(env, n_tasks)
+    vec_env = env if isinstance(env, VecEnv) else meta_vec_env(env, n_tasks)
     check_for_correct_spaces(vec_env, model.observation_space, model.action_space)
     n_steps = episodes_per_step * episode_limit(vec_env)
     with preserved_global_rngs():  # envs of users' may draw from the global generators

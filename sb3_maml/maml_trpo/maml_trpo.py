@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import io
 import pathlib
 import pickle
 import time
 import warnings
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -16,7 +17,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -27,7 +28,7 @@ from torch import nn
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
+from sb3_maml.callbacks import MetaProgressBarCallback
 from sb3_maml.maml_trpo.hyperparameters import (
     capture_rng_states,
     check_hyperparameters,
@@ -36,9 +37,21 @@ from sb3_maml.maml_trpo.hyperparameters import (
 )
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
-from sb3_maml.sampling import ProcessSampler, Rollouts, Sampler, StopCollection, VecEnvSampler, usable_cores
+from sb3_maml.meta_env import check_meta_vec_env, check_waves, env_factory, episode_limit, meta_vec_env
+from sb3_maml.sampling import (
+    LocalSampler,
+    ProcessSampler,
+    Rollouts,
+    Sampler,
+    StopCollection,
+    VecEnvSampler,
+    usable_cores,
+)
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
+
+PAPER_ITERATIONS = 300
+"""Meta-iterations of the paper's experiment: ``learn()``'s default budget."""
 
 PAPER_POLICY_KWARGS: dict[str, Any] = {
     "net_arch": {"pi": [100, 100], "vf": [32, 32]},
@@ -143,6 +156,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         gae_lambda: float = 1.0,
         normalize_advantage: bool = True,
         n_workers: int | None = None,
+        sampler_class: type[Sampler] | None = None,
+        sampler_kwargs: dict[str, Any] | None = None,
         use_sde: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
@@ -156,7 +171,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if isinstance(env, str):
             env = gym.make(env)  # not SB3's maybe_make_env, which asks for rgb_array rendering
         if env is not None:
-            check_task_env(env)
+            check_meta_vec_env(env)
         super().__init__(
             policy,
             env,  # type: ignore[arg-type]  # None when loading without an env
@@ -194,8 +209,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.batch_size = batch_size
         self.normalize_advantage = normalize_advantage
         self.n_workers = usable_cores() if n_workers is None else n_workers
+        self.sampler_class = sampler_class
+        self.sampler_kwargs = sampler_kwargs or {}
         self.skipped_updates = 0
         self._phases: list[PhaseBatch] = []
+        self._progress_bar: MetaProgressBarCallback | None = None
         if _init_setup_model:
             self._setup_model()
 
@@ -203,8 +221,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         if self.env is not None:
-            self.env = task_vec_env(self.env, self.meta_batch_size)
-            self.n_envs = self.env.num_envs
+            check_waves(self.env, self.meta_batch_size)
             if not self.n_steps:
                 self.n_steps = self.episodes_per_task * episode_limit(self.env)
         self.set_random_seed(self.seed)
@@ -222,20 +239,54 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     @property
     def sampler(self) -> Sampler:
-        """The backend that collects meta-batches on the training env (started on first use)."""
+        """The backend that collects meta-batches on the training env, built on first use.
+
+        ``sampler_class(env_factory, policy, n_workers, **sampler_kwargs)`` if one was given; otherwise, for a
+        single env (an id, an env, a one-env DummyVecEnv), :class:`~sb3_maml.sampling.ProcessSampler` with
+        ``n_workers`` > 1 and :class:`~sb3_maml.sampling.LocalSampler` with 1, both building their envs from a
+        factory of the given env; for a VecEnv of several envs, ``n_workers`` > 1 and a DummyVecEnv, a
+        ProcessSampler of its first env's factory, else :class:`~sb3_maml.sampling.VecEnvSampler` over the
+        VecEnv itself, in waves of its ``num_envs`` tasks.
+        """
         if self._sampler is None:
             assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-            if self.n_workers > 1 and isinstance(self.env, DummyVecEnv):
-                self._sampler = ProcessSampler(env_factory(self.env.envs[0]), self.policy, self.n_workers)
+            dummy = isinstance(self.env, DummyVecEnv)
+            if self.sampler_class is not None or (dummy and (self.n_workers > 1 or self.env.num_envs == 1)):
+                sampler_class = self.sampler_class or (ProcessSampler if self.n_workers > 1 else LocalSampler)
+                self._sampler = sampler_class(  # type: ignore[call-arg]
+                    self._env_factory(), self.policy, self.n_workers, **self.sampler_kwargs
+                )
             else:
                 self._sampler = VecEnvSampler(self.env, self.policy)
         return self._sampler
+
+    def _env_factory(self) -> Callable[[], gym.Env]:
+        """A factory of fresh copies of the training env (see :func:`~sb3_maml.meta_env.env_factory`)."""
+        assert self.env is not None
+        if isinstance(self.env, DummyVecEnv):
+            return env_factory(self.env.envs[0])
+        spec = self.env.get_attr("spec", indices=[0])[0]
+        if spec is None:
+            raise ValueError(
+                "sampler_class needs an env it can rebuild: pass an id, an env, a DummyVecEnv, or a VecEnv whose "
+                "sub-envs were made with gym.make"
+            )
+        return functools.partial(gym.make, spec)
+
+    def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
+        """SB3's ``set_env``; the sampler of the previous env is closed (a new one is built on first use)."""
+        check_meta_vec_env(env)
+        super().set_env(env, force_reset)
+        check_waves(self.env, self.meta_batch_size)  # type: ignore[arg-type]
+        if self._sampler is not None:
+            self._sampler.close()
+        self._sampler, self._task_source = None, None
 
     def _phase_seed(self) -> int:
         return int(self._sampling_rng.integers(2**31 - 2**20))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_sampler", "_phases", "_task_source"]
+        return [*super()._excluded_save_params(), "_sampler", "_phases", "_task_source", "_progress_bar"]
 
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
         """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
@@ -263,7 +314,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if isinstance(env, str):
             env = gym.make(env)
         if env is not None:
-            check_task_env(env)
+            check_meta_vec_env(env)
         if isinstance(path, (str, pathlib.Path)) and pathlib.Path(path).is_file() and not zipfile.is_zipfile(path):
             raise ValueError(
                 f"cannot load a MAMLTRPO model from {path}: the file is truncated or corrupted (not a zip)"
@@ -292,7 +343,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
         n_tasks = n_tasks or self.meta_batch_size
         if self._task_source is None and isinstance(self.env, DummyVecEnv):
-            source = env_factory(self.env.envs[0])()
+            source = self._env_factory()()
             source.reset(seed=self.seed)
             self._task_source = source.unwrapped
             saved = getattr(self, "_task_source_state", None)
@@ -331,8 +382,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 params = self._finite_or_previous(self._inner_step(params, self._phases[-1]), params)
         self._record_meta_statistics()
         self.logger.record("time/sample_s", time.perf_counter() - start)
-        if isinstance(self._sampler, ProcessSampler):
-            self.logger.record("time/sampler_restarts", self._sampler.restarts)
+        self.logger.record("time/sampler_restarts", self.sampler.restarts)
         return True
 
     def _step_hook(self, callback: BaseCallback) -> Any:
@@ -413,7 +463,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if env is None:
             sampler = self.sampler
         else:
-            vec_env = prepare_task_env(env, len(tasks))
+            vec_env = meta_vec_env(env, len(tasks))
             check_for_correct_spaces(vec_env, self.observation_space, self.action_space)  # before any step
             sampler = VecEnvSampler(vec_env, self.policy)
         params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
@@ -438,7 +488,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         start = time.perf_counter()
         self.policy.set_training_mode(True)
         # Sampler workers wait during the outer step: the learner may use their cores.
-        threads = usable_cores() if isinstance(self._sampler, ProcessSampler) else th.get_num_threads()
+        threads = usable_cores() if self.sampler.parallel else th.get_num_threads()
         with torch_threads(threads):
             accepted, steps, improvement, new_kl = self._outer_step()
         value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
@@ -499,7 +549,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     def learn(
         self: SelfMAMLTRPO,
-        total_timesteps: int,
+        total_timesteps: int | None = None,
         callback: MaybeCallback = None,
         log_interval: int = 1,
         tb_log_name: str = "MAMLTRPO",
@@ -508,23 +558,45 @@ class MAMLTRPO(OnPolicyAlgorithm):
     ) -> SelfMAMLTRPO:
         """Meta-train until ``total_timesteps`` env steps (pre- and post-adaptation) have been taken.
 
+        :param total_timesteps: env steps to train for; default the paper's 300 meta-iterations
+            (``300 * steps_per_iteration``, 18,000,000 at the paper's configuration).
+
         Logs are dumped after each iteration's outer step, so every row holds one whole meta-iteration;
         ``time/iterations`` counts outer steps over the model's whole life, so it continues after a resume.
+        If ``learn`` ends by an exception (Ctrl-C included), the progress bar is closed and the sampler's
+        workers stopped; calling ``learn`` again continues from the last complete iteration.
         """
+        if total_timesteps is None:
+            total_timesteps = PAPER_ITERATIONS * self.steps_per_iteration
         total_timesteps, callback = self._setup_learn(
             total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
         )
-        callback.on_training_start(locals(), globals())
-        assert self.env is not None
-        while self.num_timesteps < total_timesteps:
-            if not self.collect_rollouts(self.env, callback, None, self.n_steps):
-                break
-            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
-            self.train()
-            if log_interval is not None and self._n_updates % log_interval == 0:
-                self.dump_logs(self._n_updates)
-        callback.on_training_end()
+        try:
+            callback.on_training_start(locals(), globals())
+            assert self.env is not None
+            while self.num_timesteps < total_timesteps:
+                if not self.collect_rollouts(self.env, callback, None, self.n_steps):
+                    break
+                self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+                self.train()
+                if log_interval is not None and self._n_updates % log_interval == 0:
+                    self.dump_logs(self._n_updates)
+            callback.on_training_end()
+        finally:
+            if self._progress_bar is not None:
+                self._progress_bar.close()
+                self._progress_bar = None
+            self._phases = []  # an interrupted iteration is dropped whole
         return self
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        """SB3's, with :class:`~sb3_maml.callbacks.MetaProgressBarCallback` as the progress bar."""
+        if progress_bar:
+            self._progress_bar = MetaProgressBarCallback()
+            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
+            callback = [c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given]
+            callback.append(self._progress_bar)
+        return super()._init_callback(callback, progress_bar=False)
 
     @property
     def steps_per_iteration(self) -> int:

@@ -58,19 +58,51 @@ class StopCollection(Exception):
 
 
 class Sampler(Protocol):
-    """Collects rollouts of a meta-batch: one interface for the in-process and multi-process backends.
+    """Collects rollouts of a meta-batch: the one interface of every backend (in-process, worker processes, Ray).
 
-    A backend owns its environments; tasks and parameters travel to it, environments never do. Task i
-    of a call draws its env resets and its action noise from streams seeded with ``seed + i``, so results
-    do not depend on how the tasks are spread over envs or processes.
+    **Construction.** ``MAMLTRPO(..., sampler_class=C, sampler_kwargs=kw)`` builds the sampler on first use as
+    ``C(env_factory, policy, n_workers, **kw)``: ``env_factory`` is a picklable zero-argument callable that builds one
+    fresh meta-env, ``policy`` the SB3 policy whose architecture the parameters fill (the backend keeps its own
+    copy of the architecture; parameters travel per call), ``n_workers`` the model's ``n_workers``. A backend owns
+    its environments; tasks and parameters travel to it, environments never do.
+
+    **What a backend guarantees.**
+
+    - Per-task seeded streams: task i of a call draws its env resets from ``seed + i`` and its action noise from
+      :func:`action_noise` with ``seed + i``, so the rollouts do not depend on how the tasks are spread over envs,
+      processes or machines (the in-process, process and Ray backends give bitwise equal rollouts).
+    - The callbacks' step sequence: ``on_step(n_envs, infos, dones)`` is called once per vectorised step of the
+      ``len(tasks)`` tasks (or of each wave of a VecEnv), with the episode infos (``episode``, ``is_success``) a VecEnv
+      gives; a backend that collects elsewhere replays that sequence once the rollouts have arrived (see
+      ``replay_steps``). When ``on_step`` returns False it raises :class:`StopCollection`.
+    - Faults it recovers from (a worker that dies or hangs) change nothing in the results; they are counted in
+      :attr:`restarts`. What it cannot recover from raises an error carrying the cause, never a silent retry loop.
     """
 
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int) -> Rollouts:
-        """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T)."""
+    restarts: int
+    """Workers restarted after a death or a hang, over the sampler's life (0 for in-process backends)."""
+
+    parallel: bool
+    """True if the envs are stepped outside this process, so the learner may use this process's cores."""
+
+    def collect(
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        seed: int,
+        deterministic: bool = False,
+    ) -> Rollouts:
+        """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T).
+
+        :param deterministic: act with each policy's mode (Gaussian mean, most likely category) instead of
+            sampling; the log-probabilities are those of the actions taken.
+        """
         ...
 
     def close(self) -> None:
-        """Release the backend's environments and processes."""
+        """Release the backend's environments and processes (a later ``collect`` may start them again)."""
         ...
 
 

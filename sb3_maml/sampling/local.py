@@ -2,17 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
+from sb3_maml.meta_env import Prebuilt
 from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample
 
 
@@ -25,6 +28,9 @@ class VecEnvSampler:
         multiple of ``env.num_envs``.
     :param policy: the SB3 policy whose architecture the parameters fill.
     """
+
+    restarts = 0
+    parallel = False
 
     def __init__(self, env: VecEnv, policy: ActorCriticPolicy) -> None:
         self.env = env
@@ -143,3 +149,51 @@ def step_envs(env: VecEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray,
         observations.append(obs)
         infos.append(info)
     return np.stack(observations), rewards, dones, infos
+
+
+class LocalSampler:
+    """Collects a meta-batch in this process on envs it builds itself, one per task of the largest batch seen.
+
+    The envs are built from ``env_factory`` on first use (each wrapped in SB3's ``Monitor``) and kept across
+    calls, so constructing the sampler costs nothing. It is what runs inside each worker process of
+    :class:`~sb3_maml.sampling.workers.ProcessSampler` too, so both give the same rollouts.
+
+    :param env_factory: builds one fresh meta-env.
+    :param policy: the SB3 policy whose architecture the parameters fill.
+    :param n_workers: must be 1 (kept for the samplers' common constructor signature).
+    """
+
+    restarts = 0
+    parallel = False
+
+    def __init__(self, env_factory: Callable[[], gym.Env], policy: ActorCriticPolicy, n_workers: int = 1) -> None:
+        if n_workers != 1:
+            raise ValueError(f"LocalSampler steps in this process: n_workers must be 1, got {n_workers}")
+        self.env_factory, self.policy = env_factory, policy
+        self.envs: list[gym.Env] = []
+        self._sampler: VecEnvSampler | None = None
+
+    def reserve(self, n_envs: int) -> None:
+        """Build envs until there are ``n_envs`` (errors of the factory surface here)."""
+        while len(self.envs) < n_envs:
+            self.envs.append(Monitor(self.env_factory()))
+
+    def collect(
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        seed: int = 0,
+        deterministic: bool = False,
+    ) -> Rollouts:
+        self.reserve(len(tasks))
+        if self._sampler is None or self._sampler.env.num_envs != len(tasks):
+            self._sampler = VecEnvSampler(DummyVecEnv([Prebuilt(e) for e in self.envs[: len(tasks)]]), self.policy)
+        extra = {"deterministic": True} if deterministic else {}
+        return self._sampler.collect(tasks, params, n_steps, on_step, seed, **extra)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+        self.envs, self._sampler = [], None

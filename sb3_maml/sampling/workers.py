@@ -1,47 +1,68 @@
 """The multi-process sampler: worker processes that each step a share of the meta-batch's tasks.
 
-Workers start once and live across iterations. Each builds its envs from a pickled factory (so a meta-env
-registered in the user's script, or passed as an instance, works without the registry) and holds a copy
-of the policy architecture; per call only the tasks, the per-task parameters and a seed travel, and the
-rollouts come back. Inside a worker, tasks are stepped together with :class:`VecEnvSampler`, one env per
-task and the policy batched over them, so a worker is not one process per env.
+How workers start, and why. Each worker is a fresh interpreter running ``python -m sb3_maml.sampling.worker``
+(:mod:`sb3_maml.sampling.worker`), connected to this process by a socket pair. Multiprocessing's
+``spawn`` and ``forkserver`` start methods re-import the user's ``__main__`` in every child: a script without an
+``if __name__ == "__main__":`` guard then fails in the child's bootstrapping phase (and ``python -c``,
+``python - < file`` and notebooks behave differently again). ``fork`` avoids that but copies a process that
+may hold threads and locks (torch's pool, a tensorboard writer, a progress bar), which can deadlock the child and
+is deprecated for multi-threaded processes from Python 3.12. Our own entry point imports only this package, so the
+same code path works in a guarded or unguarded script, ``python -c``, stdin, pytest and Jupyter/IPython kernels.
+What the workers need of the user's code travels in the pickled env factory: cloudpickle sends classes and
+functions of ``__main__`` by value, and the parent's ``sys.path`` is installed before unpickling, so modules next
+to the script import as they do in the parent. The workers get their own session, so a Ctrl-C in a terminal
+reaches only the parent, which stops them.
 
-Task i of a call draws from streams seeded ``seed + i`` wherever it runs, so the rollouts do not depend
-on the number of workers. SB3 callbacks see the same sequence of ``on_step`` calls as with the
-in-process sampler (one per vectorised step of ``len(tasks)`` envs), replayed once the phase's rollouts
-have arrived.
+Workers start on the first ``collect`` and live across iterations. Each builds its envs from the factory and holds
+a copy of the policy architecture; per call only the tasks, the per-task parameters and a seed travel, and the
+rollouts come back. Inside a worker, tasks are stepped together by :class:`~sb3_maml.sampling.local.LocalSampler`
+(one env per task, the policy batched over them), the same code as the in-process sampler.
 
-The interface is :class:`~sb3_maml.sampling.base.Sampler`'s: construct (start), ``collect``, ``close``; a
-backend on a distributed engine only needs those three.
+Task i of a call draws from streams seeded ``seed + i`` wherever it runs, so the rollouts do not depend on the
+number of workers. SB3 callbacks see the same sequence of ``on_step`` calls as with the in-process sampler (one
+per vectorised step of ``len(tasks)`` envs), replayed once the phase's rollouts have arrived.
+
+Faults: a worker that cannot start (its bootstrapping raises, its factory cannot be unpickled, imported or
+called) is tried ``start_tries`` times, then :class:`SamplerError` carries its own traceback. A worker that dies
+or hangs (no reply within ``timeout``) mid-collection is restarted and its tasks collected again from the same
+streams, at most ``max_restarts`` times per call. An exception in the parent during a collection (Ctrl-C) stops
+the busy workers; the next ``collect`` starts them again.
 """
 
 from __future__ import annotations
 
 import contextlib
 import copy
+import enum
 import logging
-import multiprocessing as mp
 import os
+import socket
+import subprocess
+import sys
+import tempfile
 import time
+import weakref
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from multiprocessing.connection import Connection
-from typing import Any
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection, wait
+from typing import IO, Any, cast
 
 import cloudpickle
 import gymnasium as gym
 import numpy as np
-import torch as th
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import ActorCriticPolicy
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_maml.adaptation import Params
 from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
-from sb3_maml.sampling.local import VecEnvSampler
+from sb3_maml.sampling.worker import FAILED, HELLO, READY
+from sb3_maml.validation import check_int
 
 EnvFactory = Callable[[], gym.Env]
 logger = logging.getLogger(__name__)
+
+
+class SamplerError(RuntimeError):
+    """A sampler could not collect: a worker failed in a way a restart does not fix, with the worker's own error."""
 
 
 def usable_cores() -> int:
@@ -52,156 +73,225 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _worker(conn: Connection, payload: bytes) -> None:
-    """A worker's loop: build envs on demand, collect what it is asked, until told to stop."""
-    th.set_num_threads(1)
-    factory, policy = cloudpickle.loads(payload)
-    conn.send(("ready", None))  # start-up (imports, unpickling) does not count against the timeout
-    envs: list[gym.Env] = []
-    sampler: VecEnvSampler | None = None
-    while True:
-        try:
-            command, data = conn.recv()
-        except (EOFError, OSError):  # the main process is gone
-            return
-        if command == "close":
-            for env in envs:
-                env.close()
-            conn.close()
-            return
-        tasks, params, n_steps, seed = data
-        try:
-            while len(envs) < len(tasks):
-                envs.append(Monitor(factory()))
-            if sampler is None or sampler.env.num_envs != len(tasks):
-                sampler = VecEnvSampler(DummyVecEnv([_returns(e) for e in envs[: len(tasks)]]), policy)
-            torch_params = {k: th.as_tensor(v) for k, v in params.items()}
-            reply: tuple[str, Any] = ("ok", sampler.collect(tasks, torch_params, n_steps, lambda *_: True, seed))
-        except Exception as error:  # report, keep serving: the main process decides
-            reply = ("error", f"{type(error).__name__}: {error}")
-        try:
-            conn.send(reply)
-        except (BrokenPipeError, OSError):  # the main process is gone
-            return
+class _State(enum.Enum):
+    BOOTING = "importing"  # launched; says hello once its imports are done
+    STARTING = "starting"  # has its payload; builds its first env
+    IDLE = "idle"
+    BUSY = "collecting"
 
 
-def _returns(env: gym.Env) -> Callable[[], gym.Env]:
-    return lambda: env
+@dataclass
+class _Worker:
+    """One worker process, its connection, and the file its output goes to."""
+
+    process: subprocess.Popen[bytes]
+    conn: Connection
+    output: IO[bytes]
+    state: _State = _State.BOOTING
+    since: float = field(default_factory=time.monotonic)
+
+    def output_tail(self, limit: int = 4000) -> str:
+        self.output.seek(0)
+        return self.output.read().decode(errors="replace")[-limit:].strip()
+
+    def stop(self, grace: float = 0.0) -> None:
+        """End the process (asking first if ``grace`` > 0) and release its connection and output file."""
+        if grace > 0 and self.process.poll() is None:
+            with contextlib.suppress(BrokenPipeError, OSError):
+                self.conn.send(("close", None))
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.process.wait(grace)
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        self.conn.close()
+        self.output.close()
+
+
+def _stop_all(workers: list[_Worker | None], grace: float) -> None:
+    for rank, worker in enumerate(workers):
+        if worker is not None:
+            worker.stop(grace)
+            workers[rank] = None
 
 
 class ProcessSampler:
     """Collects a meta-batch in ``n_workers`` processes, each stepping a contiguous share of the tasks.
 
-    :param env_factory: builds one fresh meta-env (pickled with cloudpickle, so closures and classes
-        defined in ``__main__`` travel too).
+    See the module documentation for how the workers start and what happens on faults.
+
+    :param env_factory: builds one fresh meta-env (pickled with cloudpickle, so closures and classes defined in
+        ``__main__`` travel too).
     :param policy: the SB3 policy whose architecture the parameters fill.
     :param n_workers: worker processes (at least 1).
-    :param start_method: multiprocessing start method; ``forkserver`` (the default where available) is safe
-        with torch. As with SB3's SubprocVecEnv, scripts must guard their entry point with
-        ``if __name__ == "__main__":``.
-    :param timeout: seconds a worker may take for one request (its start-up not counted) before it counts
-        as hung. A worker that dies
-        or hangs is restarted and its tasks are collected again from the same seeded streams, so the
-        results are those of a run without the fault; :attr:`restarts` counts the restarts.
+    :param timeout: seconds a worker may take for one request (its start-up not counted) before it counts as hung.
+    :param start_timeout: seconds a worker may take to start (imports, unpickling, building its first env).
+    :param start_tries: starts tried per worker and call before :class:`SamplerError` is raised.
+    :param max_restarts: restarts per worker and call after deaths or hangs mid-collection, before
+        :class:`SamplerError` is raised. :attr:`restarts` counts them over the sampler's life.
     """
+
+    parallel = True
 
     def __init__(
         self,
         env_factory: EnvFactory,
         policy: ActorCriticPolicy,
         n_workers: int,
-        start_method: str | None = None,
         timeout: float = 600.0,
+        start_timeout: float = 300.0,
+        start_tries: int = 2,
+        max_restarts: int = 3,
     ) -> None:
-        if n_workers < 1:
-            raise ValueError(f"n_workers must be >= 1, got {n_workers}")
-        if not timeout > 0:
-            raise ValueError(f"timeout must be > 0 seconds, got {timeout}")
-        method = start_method or ("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn")
-        self._context: Any = mp.get_context(method)
-        self._payload = cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu()))
-        self.n_workers, self.timeout, self.restarts = n_workers, timeout, 0
-        self._conns: list[Connection] = []
-        self._processes: list[Any] = []
-        for rank in range(n_workers):
-            self._conns.append(None)  # type: ignore[arg-type]
-            self._processes.append(None)
-            self._start(rank)
+        check_int("n_workers", n_workers)
+        check_int("start_tries", start_tries)
+        check_int("max_restarts", max_restarts, minimum=0)
+        for name, value in (("timeout", timeout), ("start_timeout", start_timeout)):
+            if not value > 0:
+                raise ValueError(f"{name} must be > 0 seconds, got {value}")
+        self._init = (sys.path, cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu())))
+        self.n_workers, self.timeout, self.start_timeout = n_workers, timeout, start_timeout
+        self.start_tries, self.max_restarts, self.restarts = start_tries, max_restarts, 0
+        self._workers: list[_Worker | None] = [None] * n_workers
+        self._finalizer = weakref.finalize(self, _stop_all, self._workers, 5.0)
 
-    def _start(self, rank: int) -> None:
-        parent, child = self._context.Pipe()
-        process = self._context.Process(
-            target=_worker, args=(child, self._payload), daemon=True, name=f"maml-sampler-{rank}"
-        )
-        process.start()
-        child.close()
-        self._conns[rank], self._processes[rank] = parent, process
+    @property
+    def pids(self) -> list[int | None]:
+        """The worker processes' ids (None for a worker not running)."""
+        return [None if w is None else w.process.pid for w in self._workers]
 
-    def _restart(self, rank: int, why: str) -> None:
-        logger.warning("sampler worker %d %s: restarting it and collecting its tasks again", rank, why)
-        old = self._processes[rank]
-        if old.is_alive():
-            old.kill()
-        old.join(timeout=5)
-        self._conns[rank].close()
-        self._start(rank)
-        self.restarts += 1
-
-    def _request(self, rank: int, message: tuple[str, Any]) -> Any:
-        """Send ``message`` to worker ``rank`` and wait for its reply, restarting it if it dies or hangs."""
-        self._conns[rank].send(message)
-        started = time.monotonic()
-        while True:
-            conn, process = self._conns[rank], self._processes[rank]
-            if conn.poll(0.1):
-                try:
-                    status, result = conn.recv()
-                except (EOFError, OSError):  # died while answering
-                    self._restart(rank, "died")
-                else:
-                    if status == "ready":
-                        started = time.monotonic()
-                        continue
-                    if status != "ok":
-                        raise RuntimeError(f"a sampler worker failed: {result}")
-                    return result
-            elif not process.is_alive():
-                self._restart(rank, f"died (exit code {process.exitcode})")
-            elif time.monotonic() - started > self.timeout:
-                self._restart(rank, f"did not answer within {self.timeout:.0f} s")
-            else:
-                continue
-            self._conns[rank].send(message)
-            started = time.monotonic()
-
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int = 0) -> Rollouts:
-        shares = np.array_split(np.arange(len(tasks)), self.n_workers)
-        messages = {}
-        for rank, share in enumerate(shares):
-            if len(share) == 0:
-                continue
-            first, last = int(share[0]), int(share[-1]) + 1
-            numpy_params = {k: v[first:last].detach().cpu().numpy() for k, v in params.items()}
-            messages[rank] = ("collect", (list(tasks[first:last]), numpy_params, n_steps, seed + first))
-        with ThreadPoolExecutor(len(messages)) as pool:  # wait on every worker at once
-            parts = list(pool.map(lambda item: self._request(*item), messages.items()))
-        rollouts = Rollouts.concatenate(parts)
+    def collect(
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        seed: int = 0,
+        deterministic: bool = False,
+    ) -> Rollouts:
+        requests = {}
+        for rank, share in enumerate(np.array_split(np.arange(len(tasks)), self.n_workers)):
+            if len(share):
+                first, last = int(share[0]), int(share[-1]) + 1
+                numpy_params = {k: v[first:last].detach().cpu().numpy() for k, v in params.items()}
+                data = (list(tasks[first:last]), numpy_params, n_steps, seed + first, deterministic)
+                requests[rank] = ("collect", data)
+        try:
+            results = self._run(requests)
+        except BaseException:  # Ctrl-C or a failure: stop the workers mid-request; the next call restarts them
+            for rank, worker in enumerate(self._workers):
+                if worker is not None and worker.state is not _State.IDLE:
+                    worker.stop()
+                    self._workers[rank] = None
+            raise
+        rollouts = Rollouts.concatenate([results[rank] for rank in sorted(results)])
         replay_steps(rollouts, on_step)
         return rollouts
 
-    def close(self) -> None:
-        for conn in self._conns:
-            with contextlib.suppress(BrokenPipeError, OSError):  # a worker that is gone already
-                conn.send(("close", None))
-        for process in self._processes:
-            process.join(timeout=5)
-            if process.is_alive():
-                process.terminate()
-        self._conns, self._processes = [], []
+    def _run(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
+        """Send each worker its request (starting it first where needed) and gather the replies."""
+        results: dict[int, Any] = {}
+        start_failures = dict.fromkeys(requests, 0)
+        restarts = dict.fromkeys(requests, 0)
+        for rank in requests:
+            if self._workers[rank] is None:
+                self._launch(rank)
+            self._send_if_idle(rank, requests[rank])
+        while len(results) < len(requests):
+            waiting = {self._worker(rank).conn: rank for rank in requests if rank not in results}
+            for ready in wait(list(waiting), timeout=0.2):
+                rank = waiting[cast(Connection, ready)]
+                worker = self._worker(rank)
+                conn = worker.conn
+                try:
+                    status, data = conn.recv()
+                except (EOFError, OSError):  # it died; poll() tells how below
+                    worker.process.wait()
+                    continue
+                if status == HELLO:
+                    conn.send(self._init)
+                    worker.state, worker.since = _State.STARTING, time.monotonic()
+                elif status == READY:
+                    worker.state = _State.IDLE
+                    self._send_if_idle(rank, requests[rank])
+                elif status == FAILED:
+                    worker.process.wait()
+                    self._failed_start(rank, start_failures, str(data))
+                    self._send_if_idle(rank, requests[rank])
+                elif status == "ok":
+                    worker.state = _State.IDLE
+                    results[rank] = data
+                else:  # its env or policy raised; it keeps serving
+                    worker.state = _State.IDLE
+                    raise SamplerError(f"sampler worker {rank} failed: {data}")
+            for rank in requests:
+                if rank in results:
+                    continue
+                worker = self._worker(rank)
+                starting = worker.state in (_State.BOOTING, _State.STARTING)
+                if worker.process.poll() is not None:
+                    why = f"exited with code {worker.process.returncode}"
+                elif time.monotonic() - worker.since > (self.start_timeout if starting else self.timeout):
+                    why = f"did not answer within {self.start_timeout if starting else self.timeout:.0f} s"
+                else:
+                    continue
+                if starting:
+                    self._failed_start(rank, start_failures, f"it {why} while {worker.state.value}")
+                else:
+                    self._restart(rank, restarts, why)
+                self._send_if_idle(rank, requests[rank])
+        return results
 
-    def __del__(self) -> None:
-        if self._processes:
-            self.close()
+    def _worker(self, rank: int) -> _Worker:
+        worker = self._workers[rank]
+        assert worker is not None
+        return worker
+
+    def _launch(self, rank: int) -> None:
+        parent, child = socket.socketpair()
+        output = tempfile.TemporaryFile()  # noqa: SIM115  # the worker's output, kept while it runs
+        with child:
+            process = subprocess.Popen(
+                [sys.executable, "-m", "sb3_maml.sampling.worker", str(child.fileno())],
+                pass_fds=(child.fileno(),),
+                stdin=subprocess.DEVNULL,
+                stdout=output,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,  # Ctrl-C in a terminal reaches the parent only
+            )
+        self._workers[rank] = _Worker(process, Connection(parent.detach()), output)
+
+    def _send_if_idle(self, rank: int, request: tuple[str, Any]) -> None:
+        worker = self._worker(rank)
+        if worker.state is _State.IDLE:
+            worker.conn.send(request)
+            worker.state, worker.since = _State.BUSY, time.monotonic()
+
+    def _failed_start(self, rank: int, failures: dict[int, int], why: str) -> None:
+        worker = self._worker(rank)
+        output = worker.output_tail()
+        worker.stop()
+        self._workers[rank] = None
+        failures[rank] += 1
+        if failures[rank] >= self.start_tries:
+            details = why if why.startswith("Traceback") or not output else f"{why}; its output:\n{output}"
+            raise SamplerError(f"sampler worker {rank} could not start ({failures[rank]} tries): {details}")
+        logger.warning("sampler worker %d could not start (%s): trying again", rank, why.strip().splitlines()[-1])
+        self._launch(rank)
+
+    def _restart(self, rank: int, restarts: dict[int, int], why: str) -> None:
+        if restarts[rank] >= self.max_restarts:
+            raise SamplerError(f"sampler worker {rank} {why}, after {restarts[rank]} restarts in this collection")
+        logger.warning("sampler worker %d %s: restarting it and collecting its tasks again", rank, why)
+        self._worker(rank).stop()
+        restarts[rank] += 1
+        self.restarts += 1
+        self._launch(rank)
+
+    def close(self) -> None:
+        """Stop the workers (each is asked first, then killed after 5 s). ``collect`` starts them again."""
+        self._finalizer()
+        self._finalizer = weakref.finalize(self, _stop_all, self._workers, 5.0)
 
 
 def replay_steps(rollouts: Rollouts, on_step: StepHook) -> None:

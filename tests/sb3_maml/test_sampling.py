@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import gymnasium as gym
@@ -12,7 +13,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
-from sb3_maml.sampling import ProcessSampler, VecEnvSampler
+from sb3_maml.sampling import ProcessSampler, SamplerError, VecEnvSampler
 from sb3_maml.sampling.base import action_noise
 from tests.sb3_maml.conftest import TINY, point_nav
 
@@ -67,10 +68,11 @@ def test_worker_errors_are_reported() -> None:
     params = adaptation.batch_parameters(
         adaptation.actor_parameters(policy, adaptation.actor_parameter_names(policy)), 2
     )
-    with pytest.raises(RuntimeError, match="the simulator exploded"):
+    with pytest.raises(SamplerError, match="the simulator exploded"):
         sampler.collect([(0.1, 0.1), (0.2, 0.2)], params, 5, lambda *_: True, 0)
+    assert sampler.pids[0] is not None  # a worker whose env raised keeps serving
     sampler.close()
-    assert sampler._processes == []
+    assert sampler.pids == [None]
 
 
 def test_each_task_has_its_own_noise_stream() -> None:
@@ -114,10 +116,12 @@ def test_a_killed_worker_is_restarted_and_its_tasks_collected_again() -> None:
     reference_sampler.close()
 
     sampler, params = worker_sampler()
-    victim = sampler._processes[1].pid
+    sampler.collect(TASKS, params, 10, lambda *_: True, 0)  # the workers are up
+    victim = sampler.pids[1]
+    assert victim is not None
     threading.Timer(0.05, os.kill, (victim, signal.SIGKILL)).start()  # dies mid-collection
     rollouts = sampler.collect(TASKS, params, 200, lambda *_: True, 3)
-    assert sampler.restarts == 1 and sampler._processes[1].pid != victim
+    assert sampler.restarts == 1 and sampler.pids[1] != victim
     np.testing.assert_array_equal(rollouts.observations, reference.observations)
     np.testing.assert_array_equal(rollouts.actions, reference.actions)
     sampler.close()
@@ -155,3 +159,54 @@ def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
     assert time.monotonic() - start < 50 and sampler.restarts == 1  # detected after ~10 s, not the 60 s hang
     assert rollouts.observations.shape == (4, 20, 2)
     sampler.close()
+
+
+def _refuse_to_unpickle(message: str) -> None:
+    raise RuntimeError(message)
+
+
+class Unloadable:
+    """Pickles fine, fails when a worker unpickles it (as a factory whose code the worker cannot load)."""
+
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        return _refuse_to_unpickle, ("this factory cannot be rebuilt in a worker",)
+
+
+def _factory_that_raises() -> gym.Env:
+    raise RuntimeError("no such robot on this machine")
+
+
+def _ghost_module_factory() -> Any:
+    """A factory whose module exists in this process only, so a worker cannot import it."""
+    import sys
+    import types
+
+    module = types.ModuleType("ghost_module_of_this_test")
+    exec("def make():\n    raise AssertionError('never called')\n", module.__dict__)
+    module.make.__module__ = module.__name__
+    sys.modules[module.__name__] = module
+    return module.make
+
+
+@pytest.mark.parametrize(
+    ("factory", "text"),
+    [
+        (functools.partial(gym.make, Unloadable()), "this factory cannot be rebuilt in a worker"),
+        (_factory_that_raises, "no such robot on this machine"),
+        (_ghost_module_factory(), "No module named 'ghost_module_of_this_test'"),
+    ],
+    ids=["cannot be unpickled", "raises when called", "cannot be imported"],
+)
+def test_a_worker_that_cannot_start_raises_its_own_error_after_bounded_tries(
+    factory: Any, text: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    import time
+
+    sampler, params = worker_sampler(n_workers=1, env_factory=factory)
+    start = time.monotonic()
+    with caplog.at_level("WARNING"), pytest.raises(SamplerError, match="could not start \\(2 tries\\)") as error:
+        sampler.collect(TASKS, params, 10, lambda *_: True, 0)
+    assert text in str(error.value)  # the worker's own traceback
+    assert time.monotonic() - start < 120  # bounded: two starts, never a restart loop
+    assert sum("could not start" in r.message for r in caplog.records) == 1
+    assert sampler.pids == [None] and sampler.restarts == 0

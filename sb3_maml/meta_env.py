@@ -1,17 +1,32 @@
-"""Turning the env a user passes into the VecEnv of task columns MAML samples on."""
+"""Meta-env plumbing shared by the algorithm, its samplers, the evaluation and the callbacks.
+
+A *meta-env* follows the protocol of :mod:`ml10_gym.protocol` (``sample_tasks``, ``set_task``, ``get_task`` on
+the unwrapped env). These helpers turn what a user passes (a registered id, an env, a VecEnv of meta-envs) into
+what the samplers need: a picklable factory of fresh copies, or a VecEnv with one column per task.
+"""
 
 from __future__ import annotations
 
 import copy
 import functools
 from collections.abc import Callable
-from typing import Any
+from dataclasses import dataclass
 
 import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from ml10_gym.protocol import META_ENV_METHODS, check_meta_env
+
+
+@dataclass(frozen=True)
+class Prebuilt:
+    """A factory that returns an env built already (DummyVecEnv takes factories, not envs)."""
+
+    env: gym.Env
+
+    def __call__(self) -> gym.Env:
+        return self.env
 
 
 def env_factory(env: gym.Env) -> Callable[[], gym.Env]:
@@ -30,40 +45,38 @@ def env_factory(env: gym.Env) -> Callable[[], gym.Env]:
     return functools.partial(copy.deepcopy, inner)
 
 
-def task_vec_env(env: VecEnv, meta_batch_size: int) -> VecEnv:
-    """One column per task: a single-env DummyVecEnv is widened to ``meta_batch_size`` copies of its env.
-
-    Any other VecEnv is used as it is, running the meta-batch in waves of ``num_envs`` tasks.
-
-    :raises ValueError: if ``num_envs`` does not divide ``meta_batch_size``.
-    """
-    if isinstance(env, DummyVecEnv) and env.num_envs == 1 and meta_batch_size > 1:
-        first = env.envs[0]
-        factory = env_factory(first)
-        copies = [Monitor(factory()) if isinstance(first, Monitor) else factory() for _ in range(meta_batch_size - 1)]
-        return DummyVecEnv([_returns(e) for e in [first, *copies]])
-    if meta_batch_size % env.num_envs:
+def check_waves(env: VecEnv, n_tasks: int) -> None:
+    """Raise ValueError unless ``n_tasks`` tasks fill whole waves of the VecEnv's ``num_envs`` columns."""
+    if n_tasks % env.num_envs:
         raise ValueError(
-            f"meta_batch_size={meta_batch_size} must be a multiple of the VecEnv's num_envs={env.num_envs} "
+            f"meta_batch_size={n_tasks} must be a multiple of the VecEnv's num_envs={env.num_envs} "
             "(tasks run in waves of num_envs)"
         )
-    return env
 
 
-def prepare_task_env(env: gym.Env | VecEnv | str, n_tasks: int) -> VecEnv:
+def meta_vec_env(env: gym.Env | VecEnv | str, n_tasks: int) -> VecEnv:
     """A VecEnv of task columns for ``n_tasks`` tasks from an id, an env or a VecEnv of meta-envs.
 
+    An id, a single env or a one-env DummyVecEnv gives a DummyVecEnv of ``n_tasks`` Monitor-wrapped copies (the
+    given env first); any other VecEnv is used as it is, running the tasks in waves of ``num_envs``.
+
     :raises TypeError: if the env does not follow the meta-env protocol, naming the missing methods.
+    :raises ValueError: if a VecEnv's ``num_envs`` does not divide ``n_tasks``.
     """
     if isinstance(env, str):
         env = gym.make(env)
-    check_task_env(env)
-    if not isinstance(env, VecEnv):
-        env = DummyVecEnv([_returns(Monitor(env))])
-    return task_vec_env(env, n_tasks)
+    check_meta_vec_env(env)
+    if isinstance(env, DummyVecEnv) and env.num_envs == 1:
+        env = env.envs[0]  # widened below, as a single env is
+    if isinstance(env, VecEnv):
+        check_waves(env, n_tasks)
+        return env
+    first = env if isinstance(env, Monitor) else Monitor(env)
+    factory = env_factory(first)
+    return DummyVecEnv([Prebuilt(first), *(Prebuilt(Monitor(factory())) for _ in range(n_tasks - 1))])
 
 
-def check_task_env(env: gym.Env | VecEnv) -> None:
+def check_meta_vec_env(env: gym.Env | VecEnv) -> None:
     """Raise TypeError naming what is missing if ``env`` (or a VecEnv's sub-envs) is not a meta-env."""
     if isinstance(env, VecEnv):
         missing = [m for m in META_ENV_METHODS if not env.has_attr(m)]
@@ -71,13 +84,6 @@ def check_task_env(env: gym.Env | VecEnv) -> None:
             raise TypeError(f"the VecEnv's sub-envs are not meta-environments: they lack {', '.join(missing)}")
     else:
         check_meta_env(env)
-
-
-def _returns(env: gym.Env) -> Any:
-    def factory() -> gym.Env:
-        return env
-
-    return factory
 
 
 def episode_limit(env: VecEnv) -> int:

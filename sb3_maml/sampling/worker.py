@@ -1,0 +1,98 @@
+"""What a :class:`~sb3_maml.sampling.workers.ProcessSampler` worker runs: ``python -m sb3_maml.sampling.worker FD``.
+
+It imports this package and nothing of the user's: the user's script is never re-run, guarded or not. Over the
+connection on file descriptor ``FD`` it says ``hello`` once imported; the parent then sends its ``sys.path`` and a
+cloudpickled ``(env_factory, policy)``; the worker builds one env at once (so that a factory that cannot be
+unpickled or called fails at start-up, with its traceback sent back as ``failed``), says ``ready``, then serves
+requests:
+
+- ``("collect", (tasks, params, n_steps, seed, deterministic))`` -> ``("ok", Rollouts)`` or ``("error", text)``;
+- ``("close", None)`` -> exits.
+
+Any other command is answered with an error. The worker exits when the connection closes (its parent is gone).
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import traceback
+from multiprocessing.connection import Connection
+from typing import Any
+
+HELLO, FAILED, READY = "hello", "failed", "ready"
+
+
+def main(fd: int) -> int:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
+    conn = Connection(fd)
+    if not _send(conn, (HELLO, None)):  # this package is imported: the parent may send the payload now
+        return 1
+    try:
+        sys_path, payload = conn.recv()
+        sys.path[:] = sys_path  # the parent's: modules next to its script import here too
+        sampler = _start(payload)
+    except (EOFError, OSError):  # the parent is gone
+        return 1
+    except BaseException:  # bootstrapping failed: the parent raises this text
+        _send(conn, (FAILED, traceback.format_exc()))
+        return 1
+    if not _send(conn, (READY, None)):
+        return 1
+    return _serve(conn, sampler)
+
+
+def _start(payload: bytes) -> Any:
+    import cloudpickle
+    import torch as th
+
+    from sb3_maml.sampling.local import LocalSampler
+
+    th.set_num_threads(1)
+    factory, policy = cloudpickle.loads(payload)
+    sampler = LocalSampler(factory, policy)
+    sampler.reserve(1)
+    return sampler
+
+
+def _serve(conn: Connection, sampler: Any) -> int:
+    import torch as th
+
+    while True:
+        try:
+            command, data = conn.recv()
+        except (EOFError, OSError):  # the parent is gone
+            break
+        if command == "close":
+            break
+        reply: tuple[str, Any]
+        if command == "collect":
+            tasks, params, n_steps, seed, deterministic = data
+            try:
+                torch_params = {k: th.as_tensor(v) for k, v in params.items()}
+                rollouts = sampler.collect(tasks, torch_params, n_steps, _keep_going, seed, deterministic)
+                reply = ("ok", rollouts)
+            except Exception as error:  # report, keep serving: the parent decides
+                reply = ("error", f"{type(error).__name__}: {error}")
+        else:
+            reply = ("error", f"unknown command {command!r}; a worker understands 'collect' and 'close'")
+        if not _send(conn, reply):
+            break
+    sampler.close()
+    return 0
+
+
+def _keep_going(*_: Any) -> bool:
+    return True
+
+
+def _send(conn: Connection, message: tuple[str, Any]) -> bool:
+    try:
+        conn.send(message)
+    except (BrokenPipeError, OSError):  # the parent is gone
+        return False
+    return True
+
+
+if __name__ == "__main__":
+    sys.exit(main(int(sys.argv[1])))

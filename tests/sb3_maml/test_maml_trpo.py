@@ -52,7 +52,7 @@ def test_paper_defaults() -> None:
         15,
     )
     assert model.steps_per_iteration * 300 == 18_000_000
-    assert model.env.num_envs == 20
+    assert model.env.num_envs == 1  # the user's env only: the sampler builds the 20 task envs where it steps them
     pi = model.policy.mlp_extractor.policy_net
     vf = model.policy.mlp_extractor.value_net
     assert [m.out_features for m in pi if isinstance(m, th.nn.Linear)] == [100, 100]

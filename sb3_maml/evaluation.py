@@ -2,8 +2,10 @@
 
 This is the protocol of the paper's held-out evaluation: for each task, collect ``episodes_per_step``
 episodes with the meta-learned initialisation (column 0), take an inner step on them, collect again
-(column 1), and so on. The untrained baseline is the same procedure from a freshly initialised policy of
-the same architecture.
+(column 1), and so on. The inner steps always adapt on sampled actions (a policy gradient needs them);
+with ``deterministic=True`` each column instead reports separate episodes acting with the policy's mean
+after k steps. The untrained baseline (:func:`untrained_model`) is the same procedure from the actor's
+initialisation, with the meta-trained value network as its advantage baseline.
 
 Counting differs from ``metaworld.evaluation.metalearning_evaluation`` (see :mod:`sb3_maml.metaworld`):
 there, success is tallied per family until each family has its episodes, so envs whose episodes end
@@ -24,13 +26,22 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_maml import adaptation
+from sb3_maml.adaptation import Params
 from sb3_maml.maml_trpo.env_setup import episode_limit, prepare_task_env
+from sb3_maml.sampling import Rollouts, VecEnvSampler
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
+
+PHASE_SEED_STRIDE = 100_000
+"""Evaluation phase k (the data after k inner steps) seeds its resets and action noise with
+``seed + k * PHASE_SEED_STRIDE``; task i of a phase then uses ``+ i`` (see :class:`~sb3_maml.sampling.Sampler`)."""
 
 
 @dataclass
@@ -49,6 +60,7 @@ class AdaptationResult:
     episodes: np.ndarray
     episodes_per_step: int
     seed: int | None = None
+    deterministic: bool = False  # columns from episodes acting with the mean (True) or sampled (False)
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -82,6 +94,7 @@ class AdaptationResult:
             "episodes_per_step": self.episodes_per_step,
             "adaptation_steps": self.adaptation_steps,
             "seed": self.seed,
+            "deterministic": self.deterministic,
             "by_family": self.by_family(),
             **self.extra,
         }
@@ -95,6 +108,7 @@ class AdaptationResult:
             "episodes",
             "episodes_per_step",
             "seed",
+            "deterministic",
             "adaptation_steps",
             "by_family",
         }
@@ -106,6 +120,7 @@ class AdaptationResult:
             episodes=np.asarray(data.get("episodes", np.full(np.shape(data["returns"]), data["episodes_per_step"]))),
             episodes_per_step=int(data["episodes_per_step"]),
             seed=data.get("seed"),
+            deterministic=bool(data.get("deterministic", False)),  # earlier results were all sampled
             extra={k: v for k, v in data.items() if k not in known},
         )
 
@@ -130,6 +145,73 @@ def sample_eval_tasks(env: VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
     return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
 
 
+def phase_seed(seed: int, step: int) -> int:
+    """The seed of evaluation phase ``step``: the data collected after ``step`` inner steps."""
+    return seed + step * PHASE_SEED_STRIDE
+
+
+def _keep_going(*_: Any) -> bool:
+    """The step hook of evaluation collections: never stops, counts nothing."""
+    return True
+
+
+def adaptation_rollouts(
+    model: MAMLTRPO,
+    tasks: Sequence[Any],
+    env: GymEnv | str | None = None,
+    num_steps: int | None = None,
+    n_steps: int | None = None,
+    seed: int | None = None,
+    deterministic: bool = False,
+) -> tuple[list[Rollouts], Params]:
+    """Adapt ``model`` to ``tasks`` as in training, without training: collect, step, collect again, ...
+
+    Nothing is counted in ``num_timesteps`` and no callback runs: this is for evaluation.
+
+    :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
+    :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
+    :param num_steps: inner steps (default the model's ``num_inner_steps``).
+    :param n_steps: steps per task and phase (default: the model's ``n_steps``).
+    :param seed: seed of the envs' resets and the action noise (phase k uses :func:`phase_seed`);
+        default: drawn from the model's sampling stream.
+    :param deterministic: return, for each number of steps k, episodes acting with the mode of the policy
+        after k steps (the Gaussian's mean), from the same resets as phase k. The inner steps still adapt
+        on sampled episodes, collected besides (a policy gradient needs sampled actions).
+    :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them; sampled, or
+        deterministic with ``deterministic``), and the final adapted parameters, batched over the tasks.
+    """
+    if env is None:
+        sampler = model.sampler
+    else:
+        vec_env = prepare_task_env(env, len(tasks))
+        check_for_correct_spaces(vec_env, model.observation_space, model.action_space)  # before any step
+        sampler = VecEnvSampler(vec_env, model.policy)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
+    steps = n_steps or model.n_steps
+    base = model._phase_seed() if seed is None else seed
+    last = model.num_inner_steps if num_steps is None else num_steps
+    reported: list[Rollouts] = []
+    sampled: Rollouts | None = None
+    for step in range(last + 1):
+        if sampled is not None:
+            params = model.adapt(sampled, params)
+        if step < last or not deterministic:  # the data of the next inner step, or the reported sampled column
+            sampled = sampler.collect(tasks, params, steps, _keep_going, phase_seed(base, step))
+        if deterministic:
+            reported.append(
+                sampler.collect(tasks, params, steps, _keep_going, phase_seed(base, step), deterministic=True)
+            )
+        else:
+            assert sampled is not None
+            reported.append(sampled)
+    return reported, params
+
+
+def adapted_policy(model: MAMLTRPO, params: Params, task_index: int = 0) -> ActorCriticPolicy:
+    """A copy of ``model``'s policy with one task's adapted ``params``: ``predict`` works on it as usual."""
+    return adaptation.adapted_policy(model.policy, {name: p[task_index] for name, p in params.items()})
+
+
 def evaluate_adaptation(
     model: MAMLTRPO,
     env: gym.Env | VecEnv | str,
@@ -138,6 +220,7 @@ def evaluate_adaptation(
     n_tasks: int = 10,
     seed: int | None = 0,
     tasks: Sequence[Any] | None = None,
+    deterministic: bool = False,
 ) -> AdaptationResult:
     """Adapt ``model`` to ``n_tasks`` tasks of ``env`` for 0..``adaptation_steps`` inner steps.
 
@@ -149,6 +232,13 @@ def evaluate_adaptation(
     :param episodes_per_step: episodes per task collected before each inner step and after the last; the
         steps per phase are this times the env's ``max_episode_steps``.
     :param tasks: evaluate these tasks instead of sampling ``n_tasks``.
+    :param deterministic: report, in column k, separate episodes that act with the mean of the policy after
+        k steps, instead of the sampled episodes the next inner step adapts on (the inner steps always
+        adapt on sampled actions). The default, False, is the paper's protocol: it collects trajectories,
+        takes the gradient step on them and measures success and return on the trajectories of the
+        adapted policy, i.e. on sampled actions; garage's MAML-TRPO evaluator (the public implementation
+        of the paper's setup) also measures sampled episodes. True costs ``episodes_per_step`` more
+        episodes per task and column, minus the last sampled phase.
     """
     if adaptation_steps < 0 or episodes_per_step < 1 or n_tasks < 1:
         raise ValueError(
@@ -161,23 +251,36 @@ def evaluate_adaptation(
     n_steps = episodes_per_step * episode_limit(vec_env)
     with preserved_global_rngs():  # envs of users' may draw from the global generators
         chosen = list(tasks) if tasks is not None else sample_eval_tasks(vec_env, n_tasks, seed)
-        phases, _ = model.adaptation_rollouts(
-            chosen, env=vec_env, num_steps=adaptation_steps, n_steps=n_steps, seed=seed
+        phases, _ = adaptation_rollouts(
+            model,
+            chosen,
+            env=vec_env,
+            num_steps=adaptation_steps,
+            n_steps=n_steps,
+            seed=seed,
+            deterministic=deterministic,
         )
     returns = np.array([[np.mean(r) for r in phase.episode_returns] for phase in phases]).T
     success = np.array([[np.mean(s) for s in phase.episode_successes] for phase in phases]).T
     episodes = np.array([[len(r) for r in phase.episode_returns] for phase in phases]).T
     names = [name if name is not None else repr(task) for name, task in zip(phases[0].task_names, chosen, strict=True)]
-    return AdaptationResult(names, returns, success, episodes, episodes_per_step, seed)
+    return AdaptationResult(names, returns, success, episodes, episodes_per_step, seed, deterministic)
 
 
-def untrained_model(model: MAMLTRPO, init_seed: int | None = None) -> MAMLTRPO:
-    """A copy of ``model``'s configuration with a freshly initialised policy (the paper's baseline).
+def untrained_model(model: MAMLTRPO, init_seed: int | None = None, keep_value_network: bool = True) -> MAMLTRPO:
+    """A copy of ``model`` whose actor is freshly initialised: the paper's untrained baseline.
+
+    The actor (policy MLP, action head, ``log_std``) is rebuilt as at construction; by default the value
+    network stays the meta-trained one. Adaptation uses the value network only as the baseline of the
+    inner step's advantages, so with it kept the baseline and MAML adapt with the same critic, and the gap
+    between them measures the meta-learned initialisation alone, which is what the paper's baseline is for
+    ("to isolate the benefit of meta-learning"). With ``baseline="linear"`` the value network is unused.
 
     :param init_seed: seed of the initialisation; default the model's own seed, which rebuilds exactly the
-        network meta-training started from.
+        actor meta-training started from.
+    :param keep_value_network: False re-initialises the value network too (an untrained critic as well).
     """
-    init_seed = (model.seed if model.seed is not None else 0) if init_seed is None else init_seed
+    init_seed = _init_seed(model, init_seed)
     buffer = io.BytesIO()
     model.save(buffer)
     buffer.seek(0)
@@ -185,11 +288,47 @@ def untrained_model(model: MAMLTRPO, init_seed: int | None = None) -> MAMLTRPO:
         clone = type(model).load(buffer, device=model.device)
         clone.seed = init_seed
         clone._setup_model()  # a new policy of the same architecture, from init_seed
+    if keep_value_network:
+        actor = set(model._actor_names)
+        trained = dict(model.policy.named_parameters())
+        with th.no_grad():
+            for name, param in clone.policy.named_parameters():
+                if name not in actor:
+                    param.copy_(trained[name])
     return clone
 
 
+def _init_seed(model: MAMLTRPO, init_seed: int | None) -> int:
+    return (model.seed if model.seed is not None else 0) if init_seed is None else init_seed
+
+
+def describe_untrained_baseline(model: MAMLTRPO, init_seed: int | None = None, keep_value_network: bool = True) -> str:
+    """One sentence saying exactly what :func:`untrained_model` of ``model`` is (for results.md)."""
+    if model.baseline == "linear":
+        critic = "both adapt with a per-task linear feature baseline refitted on each task's data"
+    elif keep_value_network:
+        critic = "its advantage baseline is the meta-trained value network, the same critic MAML adapts with"
+    else:
+        critic = "its value network is freshly initialised too (MAML adapts with its meta-trained one)"
+    return (
+        f"the same architecture with the actor (policy MLP, action head, log_std) at its initialisation from "
+        f"seed {_init_seed(model, init_seed)} (the network meta-training started from when that is the "
+        f"training seed), adapted with the same inner step (inner_lr={model.inner_lr}, the same tasks, "
+        f"episodes and seeds); {critic}"
+    )
+
+
 def evaluate_untrained_baseline(
-    model: MAMLTRPO, env: gym.Env | VecEnv | str, init_seed: int | None = None, **kwargs: Any
+    model: MAMLTRPO,
+    env: gym.Env | VecEnv | str,
+    init_seed: int | None = None,
+    keep_value_network: bool = True,
+    **kwargs: Any,
 ) -> AdaptationResult:
-    """:func:`evaluate_adaptation` of :func:`untrained_model`: same architecture, same adaptation."""
-    return evaluate_adaptation(untrained_model(model, init_seed), env, **kwargs)
+    """:func:`evaluate_adaptation` of :func:`untrained_model`: same architecture, same adaptation, same critic.
+
+    The result's ``extra["untrained_baseline"]`` says what the baseline is (:func:`describe_untrained_baseline`).
+    """
+    result = evaluate_adaptation(untrained_model(model, init_seed, keep_value_network), env, **kwargs)
+    result.extra["untrained_baseline"] = describe_untrained_baseline(model, init_seed, keep_value_network)
+    return result

@@ -20,14 +20,13 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from torch import nn
 
-from sb3_maml import adaptation
+from sb3_maml import adaptation, evaluation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, prepare_task_env, task_vec_env
+from sb3_maml.maml_trpo.env_setup import check_task_env, env_factory, episode_limit, task_vec_env
 from sb3_maml.maml_trpo.hyperparameters import (
     capture_rng_states,
     check_hyperparameters,
@@ -396,39 +395,17 @@ class MAMLTRPO(OnPolicyAlgorithm):
         num_steps: int | None = None,
         n_steps: int | None = None,
         seed: int | None = None,
+        deterministic: bool = False,
     ) -> tuple[list[Rollouts], Params]:
-        """Adapt to ``tasks`` as in training, without training: collect, step, collect again, ...
+        """Adapt to ``tasks`` as in training, without training: :func:`sb3_maml.evaluation.adaptation_rollouts`.
 
-        Nothing is counted in ``num_timesteps`` and no callback runs: this is for evaluation.
-
-        :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
-        :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
-        :param num_steps: inner steps (default ``num_inner_steps``).
-        :param n_steps: steps per task and phase (default: the model's ``n_steps``).
-        :param seed: seed of the envs' resets and the action noise (phase k uses ``seed + k * 100_000``);
-            default: drawn from the model's sampling stream.
-        :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them), and the
-            final adapted parameters, batched over the tasks.
+        :return: the rollouts before adaptation and after each step, and the final adapted parameters.
         """
-        if env is None:
-            sampler = self.sampler
-        else:
-            vec_env = prepare_task_env(env, len(tasks))
-            check_for_correct_spaces(vec_env, self.observation_space, self.action_space)  # before any step
-            sampler = VecEnvSampler(vec_env, self.policy)
-        params = adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), len(tasks))
-        steps = n_steps or self.n_steps
-        base = self._phase_seed() if seed is None else seed
-        phases: list[Rollouts] = []
-        for phase in range(1 + (self.num_inner_steps if num_steps is None else num_steps)):
-            if phase:
-                params = self.adapt(phases[-1], params)
-            phases.append(sampler.collect(tasks, params, steps, lambda *_: True, base + phase * 100_000))
-        return phases, params
+        return evaluation.adaptation_rollouts(self, tasks, env, num_steps, n_steps, seed, deterministic)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
-        """A copy of the policy with one task's adapted parameters: ``predict`` works on it as usual."""
-        return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
+        """A copy of the policy with one task's adapted parameters: :func:`sb3_maml.evaluation.adapted_policy`."""
+        return evaluation.adapted_policy(self, params, task_index)
 
     # -- outer step --------------------------------------------------------------------------------------
     def train(self) -> None:

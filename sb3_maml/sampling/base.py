@@ -65,8 +65,22 @@ class Sampler(Protocol):
     do not depend on how the tasks are spread over envs or processes.
     """
 
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int) -> Rollouts:
-        """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T)."""
+    def collect(
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        seed: int,
+        deterministic: bool = False,
+    ) -> Rollouts:
+        """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T).
+
+        :param deterministic: act with each task's distribution mode (a Gaussian's mean, a categorical's
+            argmax) instead of sampling, as for deterministic evaluation episodes; ``log_probs`` are those
+            of the actions taken. Training and inner steps always sample (a policy gradient needs sampled
+            actions); the resets still follow ``seed``.
+        """
         ...
 
     def close(self) -> None:

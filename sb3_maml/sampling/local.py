@@ -30,7 +30,20 @@ class VecEnvSampler:
         self.env = env
         self.policy = policy
 
-    def collect(self, tasks: Sequence[Any], params: Params, n_steps: int, on_step: StepHook, seed: int = 0) -> Rollouts:
+    def collect(
+        self,
+        tasks: Sequence[Any],
+        params: Params,
+        n_steps: int,
+        on_step: StepHook,
+        seed: int = 0,
+        deterministic: bool = False,
+    ) -> Rollouts:
+        """Run each task for ``n_steps`` steps with its slice of ``params``; see :meth:`Sampler.collect`.
+
+        :param deterministic: act with the distribution's mode (the Gaussian's mean, the categorical's
+            argmax) instead of sampling; ``log_probs`` are still those of the actions taken.
+        """
         n_tasks, n_envs = len(tasks), self.env.num_envs
         if n_tasks % n_envs:
             raise ValueError(f"{n_tasks} tasks do not fill whole waves of the VecEnv's {n_envs} envs")
@@ -49,7 +62,7 @@ class VecEnvSampler:
         for first in range(0, n_tasks, n_envs):
             columns = slice(first, first + n_envs)
             wave_params = {k: v[columns] for k, v in params.items()}
-            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first)
+            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first, deterministic)
         return out
 
     def _collect_wave(
@@ -61,6 +74,7 @@ class VecEnvSampler:
         out: Rollouts,
         first: int,
         seed: int,
+        deterministic: bool,
     ) -> None:
         env, n_envs = self.env, self.env.num_envs
         for j, task in enumerate(tasks):
@@ -82,11 +96,15 @@ class VecEnvSampler:
                 step_noise = noise[:, step].unsqueeze(1).to(self.policy.device)
                 if gaussian:  # written out: a distribution object per step costs more than the policy
                     mean = adaptation.actor_outputs(self.policy, params, obs_tensor)
-                    actions = mean + std * step_noise
+                    actions = mean if deterministic else mean + std * step_noise
                     log_probs = adaptation.gaussian_log_prob(mean, params["log_std"].unsqueeze(1), actions)
                 else:
                     dist = adaptation.distribution(self.policy, params, obs_tensor)
-                    actions = categorical_sample(dist.distribution.logits, step_noise)  # type: ignore[union-attr]
+                    logits = dist.distribution.logits  # type: ignore[union-attr]
+                    if deterministic:
+                        actions = logits.argmax(dim=-1, keepdim=True).to(th.float32)
+                    else:
+                        actions = categorical_sample(logits, step_noise)
                     log_probs = adaptation.log_prob(dist, actions)
             actions_np = actions.squeeze(1).cpu().numpy()
             if isinstance(env.action_space, spaces.Box):

@@ -35,6 +35,9 @@ class MetaEvalCallback(BaseCallback):
     :param adaptation_steps: inner steps; "post" is after the last.
     :param episodes_per_step: episodes per task and phase.
     :param seed: seed of the evaluation (tasks, resets, actions).
+    :param deterministic: report episodes acting with the adapted policies' means (the inner steps still
+        adapt on sampled episodes); default False, the paper's protocol (see
+        :func:`~sb3_maml.evaluation.evaluate_adaptation`). Training itself is unaffected either way.
     :param best_model_save_path: if given, save the model with the best post-adaptation success there
         (``best_model.zip``), for early stopping as the paper suggests.
     :param history_path: JSON file for the history.
@@ -48,6 +51,7 @@ class MetaEvalCallback(BaseCallback):
         adaptation_steps: int = 1,
         episodes_per_step: int = 10,
         seed: int = 0,
+        deterministic: bool = False,
         best_model_save_path: str | Path | None = None,
         history_path: str | Path | None = None,
         verbose: int = 0,
@@ -64,6 +68,7 @@ class MetaEvalCallback(BaseCallback):
         self.adaptation_steps = adaptation_steps
         self.episodes_per_step = episodes_per_step
         self.seed = seed
+        self.deterministic = deterministic
         self.best_model_save_path = Path(best_model_save_path) if best_model_save_path is not None else None
         self.history_path = Path(history_path) if history_path is not None else None
         self.history: list[dict[str, Any]] = []
@@ -98,6 +103,7 @@ class MetaEvalCallback(BaseCallback):
             self.episodes_per_step,
             self.n_tasks,
             self.seed,
+            deterministic=self.deterministic,
         )
         self._last_evaluated = iteration
         pre, post = result.mean_success(0), result.mean_success(-1)

@@ -88,12 +88,34 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
     )
+    _evaluation_mode_options(group, default=None)
     group.add_argument(
         "--checkpoint-freq",
         type=POSITIVE_INT,
         help=f"checkpoint every N iterations (default {paper.checkpoint_freq})",
     )
     group.add_argument("--no-progress-bar", action="store_true", help="no progress bar (e.g. for batch jobs)")
+
+
+def _evaluation_mode_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: bool | None) -> None:
+    """``--deterministic`` / ``--stochastic``: how evaluations act (into ``ExperimentConfig.deterministic_eval``)."""
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--deterministic",
+        dest="deterministic_eval",
+        action="store_const",
+        const=True,
+        default=default,
+        help="evaluations report episodes acting with the adapted policies' means (the inner steps still adapt "
+        "on sampled episodes)",
+    )
+    mode.add_argument(
+        "--stochastic",
+        dest="deterministic_eval",
+        action="store_const",
+        const=False,
+        help="evaluations report the sampled episodes, as the paper's protocol does (default)",
+    )
 
 
 def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
@@ -165,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="episode length (default 150, the paper's)",
     )
     evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    _evaluation_mode_options(evaluate, default=False)
 
     plot = commands.add_parser(
         "plot",
@@ -228,6 +251,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         final_test_tasks=args.tasks,
         max_episode_steps=args.max_episode_steps,
         num_inner_steps=model.num_inner_steps,
+        deterministic_eval=args.deterministic_eval,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     final_evaluation(model, args.out, config, args.seed, include_train=False)

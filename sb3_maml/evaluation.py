@@ -310,11 +310,12 @@ def describe_untrained_baseline(model: MAMLTRPO, init_seed: int | None = None, k
         critic = "its advantage baseline is the meta-trained value network, the same critic MAML adapts with"
     else:
         critic = "its value network is freshly initialised too (MAML adapts with its meta-trained one)"
+    seed = _init_seed(model, init_seed)
+    start = ", the initialisation meta-training started from" if seed == model.seed else ""
     return (
-        f"the same architecture with the actor (policy MLP, action head, log_std) at its initialisation from "
-        f"seed {_init_seed(model, init_seed)} (the network meta-training started from when that is the "
-        f"training seed), adapted with the same inner step (inner_lr={model.inner_lr}, the same tasks, "
-        f"episodes and seeds); {critic}"
+        f"the same architecture with its actor (policy MLP, action head, log_std) freshly initialised from "
+        f"seed {seed}{start}, adapted with MAML's inner step (inner_lr={model.inner_lr}) on the same tasks, "
+        f"episodes and seeds; {critic}"
     )
 
 

@@ -60,6 +60,9 @@ class ExperimentConfig:
     final_test_tasks: int = 20
     final_train_tasks: int = 20
     checkpoint_freq: int = 10
+    deterministic_eval: bool = False
+    """Evaluations report episodes acting with the adapted policies' means instead of the sampled ones
+    (False: the paper's protocol; see :func:`~sb3_maml.evaluation.evaluate_adaptation`)."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -144,6 +147,7 @@ def train(
         adaptation_steps=config.num_inner_steps,
         episodes_per_step=config.eval_episodes,
         seed=seed,
+        deterministic=config.deterministic_eval,
         history_path=history_path,
         best_model_save_path=out,
     )
@@ -172,8 +176,9 @@ def final_evaluation(
         "episodes_per_step": config.eval_episodes,
         "n_tasks": config.final_test_tasks,
         "seed": seed,
+        "deterministic": config.deterministic_eval,
     }
-    results: dict[str, Any] = {"test": {}, "seed": seed}
+    results: dict[str, Any] = {"test": {}, "seed": seed, "deterministic": config.deterministic_eval}
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
         config.final_test_tasks,
@@ -191,6 +196,7 @@ def final_evaluation(
                 episodes_per_step=config.eval_episodes,
                 n_tasks=config.final_train_tasks,
                 seed=seed,
+                deterministic=config.deterministic_eval,
             ).to_dict()
         }
     write_json_atomic(out / "final_evaluation.json", results)

@@ -1,17 +1,23 @@
 """An adapter so that Metaworld's own evaluator runs on our models.
 
->>> import gymnasium as gym, metaworld
->>> from metaworld.evaluation import metalearning_evaluation
->>> envs = gym.make_vec("Meta-World/ML10-test", seed=0, max_episode_steps=150)
->>> success, mean_return, per_family = metalearning_evaluation(MetaWorldAgent(model), envs, num_evals=10)
+For a meta-trained ``model`` (a :class:`~sb3_maml.MAMLTRPO`)::
+
+    import gymnasium as gym
+    from metaworld.evaluation import metalearning_evaluation
+
+    envs = gym.make_vec("Meta-World/ML10-test", seed=0, max_episode_steps=150)
+    success, mean_return, per_family = metalearning_evaluation(MetaWorldAgent(model), envs, num_evals=10)
 
 :class:`MetaWorldAgent` satisfies ``metaworld.evaluation.MetaLearningAgent``: ``adapt_action`` samples
 from each env's current parameters, ``step`` stores the transitions, ``adapt`` takes one inner step per
 env on them (the model's own inner step and baseline), and ``eval_action`` acts with the adapted
-parameters. Metaworld's evaluator counts successes differently from :func:`sb3_maml.evaluation.
-evaluate_adaptation`: it turns on ``terminate_on_success`` for evaluation and tallies per family until
-each family has its episodes, so envs that succeed early reset and are counted again; its success rates
-come out higher than ours for the same model.
+parameters. The env receives actions clipped to [-1, 1], but the inner step adapts on the sampled,
+unclipped actions (handed to Metaworld's evaluator and back in ``aux_policy_outputs["raw_actions"]``), whose
+log-probabilities the policy gradient needs, as training's inner step does. Metaworld's evaluator counts
+successes differently from :func:`sb3_maml.evaluation.evaluate_adaptation`: it turns on
+``terminate_on_success`` for evaluation and tallies per family until each family has its episodes, so
+envs that succeed early reset and are counted again; its success rates come out higher than ours for the
+same model.
 """
 
 from __future__ import annotations
@@ -65,15 +71,23 @@ class MetaWorldAgent:
             log_probs = adaptation.log_prob(dist, actions)
         return actions.squeeze(1).cpu().numpy(), log_probs.squeeze(1).cpu().numpy()
 
+    @property
+    def adapted_params(self) -> Params | None:
+        """The parameters each env acts with, batched over the envs (None before the first action)."""
+        return self._params
+
     def adapt_action(self, observations: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Sampled actions, clipped to the action space for the env; the unclipped ones and their
+        log-probabilities travel in the auxiliary outputs (``raw_actions``, ``log_probs``) to :meth:`adapt`."""
         actions, log_probs = self._act(observations, deterministic=False)
-        return np.clip(actions, -1.0, 1.0), {"log_probs": log_probs}
+        return np.clip(actions, -1.0, 1.0), {"raw_actions": actions, "log_probs": log_probs}
 
     def step(self, timestep: Timestep) -> None:
         self._transitions.append(timestep)
 
     def adapt(self) -> None:
-        """One inner step per env on the transitions stored since the last ``adapt`` (or ``init``)."""
+        """One inner step per env on the transitions stored since the last ``adapt`` (or ``init``), on the
+        unclipped actions whose log-probabilities were stored."""
         if not self._transitions:
             raise RuntimeError("adapt() needs transitions: call adapt_action() and step() first")
         n_envs = len(self._transitions[0].observation)
@@ -83,7 +97,7 @@ class MetaWorldAgent:
         starts[1:] = done[:-1]
         rollouts = Rollouts(
             observations=self._stacked(lambda t: t.observation),
-            actions=self._stacked(lambda t: t.action),
+            actions=self._stacked(lambda t: t.aux_policy_outputs["raw_actions"]),
             rewards=self._stacked(lambda t: t.reward),
             episode_starts=starts.T.copy(),
             log_probs=self._stacked(lambda t: t.aux_policy_outputs["log_probs"]),

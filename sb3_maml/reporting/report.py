@@ -192,6 +192,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
     )
     last = logs.progress[-1] if logs.progress else {}
     results = {
+        "evaluation": evaluation_protocol(logs, baseline_test),
         "paper": paper,
         "ours": ours,
         "adaptation_steps": {
@@ -208,6 +209,20 @@ def make_report(directory: str | Path) -> dict[str, Any]:
     write_json_atomic(directory / "results.json", results)
     (directory / "results.md").write_text(results_markdown(results))
     return results
+
+
+def evaluation_protocol(logs: RunLogs, baseline: AdaptationResult | None) -> dict[str, Any]:
+    """How the run's evaluations acted (``deterministic``) and what its untrained baseline is."""
+    deterministic = logs.final.get("deterministic", logs.config.get("config", {}).get("deterministic_eval", False))
+    if baseline is None:
+        described = None
+    else:
+        described = baseline.extra.get(
+            "untrained_baseline",
+            "not recorded (final_evaluation.json predates the record; its baseline also had an untrained "
+            "value network)",
+        )
+    return {"deterministic": bool(deterministic), "untrained_baseline": described}
 
 
 def _fmt(value: float | None) -> str:
@@ -255,6 +270,20 @@ def results_markdown(results: dict[str, Any]) -> str:
             for family, values in by_family.items():
                 cells = [f"{r:.1f} ({100 * s:.0f})" for r, s in zip(values["returns"], values["success"], strict=True)]
                 lines.append(f"| {family} | {who} | " + " | ".join(cells) + " |")
+    protocol = results["evaluation"]
+    lines += ["", "## Evaluation protocol", ""]
+    if protocol["deterministic"]:
+        lines.append(
+            "- Deterministic evaluation: column k reports separate episodes acting with the mean of the policy "
+            "after k gradient steps; the steps themselves adapt on sampled episodes."
+        )
+    else:
+        lines.append(
+            "- Stochastic evaluation (the paper's protocol): column k reports the sampled episodes of the policy "
+            "after k gradient steps, the same episodes the next step adapts on."
+        )
+    if protocol["untrained_baseline"]:
+        lines.append(f"- The untrained baseline is {protocol['untrained_baseline']}.")
     lines += ["", "## Configuration", "", "```json", json.dumps(results["config"], indent=1), "```"]
     lines += ["", "## Notes", ""]
     lines += [f"- {note}" for note in paper["notes"]]

@@ -1,4 +1,5 @@
-"""evaluate_adaptation and the untrained baseline: shapes, determinism, column 0, counting."""
+"""evaluate_adaptation and the untrained baseline: shapes, determinism, column 0, counting, adaptation helps,
+deterministic columns, and a baseline that differs from MAML only in the actor's initialisation."""
 
 from __future__ import annotations
 
@@ -9,14 +10,27 @@ import numpy as np
 import pytest
 import torch as th
 
-from sb3_maml import MAMLTRPO
-from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation, evaluate_untrained_baseline, untrained_model
+from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.evaluation import (
+    AdaptationResult,
+    adaptation_rollouts,
+    evaluate_adaptation,
+    evaluate_untrained_baseline,
+    untrained_model,
+)
 from tests.sb3_maml.conftest import TINY, point_nav
 
 
 @pytest.fixture(scope="module")
 def trained() -> MAMLTRPO:
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
+    model.learn(3 * model.steps_per_iteration)
+    return model
+
+
+@pytest.fixture(scope="module")
+def trained_with_value_net() -> MAMLTRPO:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="value", **TINY)
     model.learn(3 * model.steps_per_iteration)
     return model
 
@@ -28,7 +42,41 @@ def test_shapes_and_column_zero_is_before_adaptation(trained: MAMLTRPO) -> None:
     assert (result.episodes == 2).all()  # every task counts exactly its own episodes
     unadapted = evaluate_adaptation(trained, point_nav(), adaptation_steps=0, episodes_per_step=2, n_tasks=5, seed=3)
     np.testing.assert_array_equal(unadapted.returns[:, 0], result.returns[:, 0])
-    assert not np.allclose(result.returns[:, 0], result.returns[:, 3])
+
+
+def test_three_steps_raise_the_return_when_the_inner_step_descends_the_loss(trained: MAMLTRPO) -> None:
+    # 16 tasks x 8 episodes: the gain of 3 steps (0.7-1.2 over seeds 3-10) stands well above the noise; an
+    # inner step of the wrong sign loses 0.9-1.4 on the same seeds.
+    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=3, episodes_per_step=8, n_tasks=16, seed=3)
+    assert result.mean_return(3) > result.mean_return(0) + 0.3
+    assert (result.returns[:, 3] > result.returns[:, 0]).mean() >= 0.75  # most tasks gain, not a few outliers
+
+
+def test_deterministic_columns_act_with_the_mean_while_the_steps_adapt_on_sampled_episodes(trained: MAMLTRPO) -> None:
+    tasks = point_nav().unwrapped.sample_tasks(3)
+    sampled, params = adaptation_rollouts(trained, tasks, point_nav(), num_steps=2, n_steps=20, seed=5)
+    greedy, greedy_params = adaptation_rollouts(
+        trained, tasks, point_nav(), num_steps=2, n_steps=20, seed=5, deterministic=True
+    )
+    for name, value in params.items():  # the same sampled data, hence the same adapted parameters
+        assert th.equal(greedy_params[name], value), name
+    assert len(greedy) == 3
+    initial = adaptation.batch_parameters(adaptation.actor_parameters(trained.policy, trained._actor_names), 3)
+    one_step = trained.adapt(sampled[0], initial)
+    for phase, acting in ((greedy[0], initial), (greedy[1], one_step), (greedy[2], params)):
+        obs = th.as_tensor(phase.observations)
+        mean = adaptation.actor_outputs(trained.policy, acting, obs)
+        np.testing.assert_allclose(phase.actions, mean.detach().numpy(), rtol=1e-5, atol=1e-6)
+    assert not np.allclose(sampled[1].actions, greedy[1].actions)
+    np.testing.assert_array_equal(sampled[0].observations[:, 0], greedy[0].observations[:, 0])  # same resets
+
+    result = evaluate_adaptation(
+        trained, point_nav(), adaptation_steps=2, episodes_per_step=2, n_tasks=3, seed=5, deterministic=True
+    )
+    stochastic = evaluate_adaptation(trained, point_nav(), adaptation_steps=2, episodes_per_step=2, n_tasks=3, seed=5)
+    assert result.deterministic and not stochastic.deterministic
+    assert not np.allclose(result.returns, stochastic.returns)
+    assert AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict()))).deterministic
 
 
 def test_deterministic_for_a_seed_and_leaves_training_rngs_alone(trained: MAMLTRPO) -> None:
@@ -51,15 +99,25 @@ def test_result_round_trips_through_json(trained: MAMLTRPO) -> None:
     assert result.by_family()["point-nav"]["returns"] == pytest.approx(result.returns.mean(axis=0).tolist())
 
 
-def test_untrained_baseline_is_the_initialisation_of_the_same_architecture(trained: MAMLTRPO) -> None:
+def test_untrained_baseline_differs_from_maml_only_in_the_actors_initialisation_when_a_value_net_is_used(
+    trained_with_value_net: MAMLTRPO,
+) -> None:
+    trained = trained_with_value_net
     baseline = untrained_model(trained)
-    fresh = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
-    for key, value in fresh.policy.state_dict().items():
-        assert th.equal(baseline.policy.state_dict()[key], value), key
+    fresh = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="value", **TINY)
+    actor = set(trained._actor_names)
+    for key, value in baseline.policy.state_dict().items():
+        expected = fresh.policy if key in actor else trained.policy  # actor: initialisation; critic: trained
+        assert th.equal(value, expected.state_dict()[key]), key
+    assert not th.equal(fresh.policy.value_net.weight, trained.policy.value_net.weight)  # the critic did train
     assert not th.equal(baseline.policy.log_std, trained.policy.log_std)
     assert (baseline.inner_lr, baseline.baseline) == (trained.inner_lr, trained.baseline)
+    untrained_critic = untrained_model(trained, keep_value_network=False)
+    for key, value in fresh.policy.state_dict().items():
+        assert th.equal(untrained_critic.policy.state_dict()[key], value), key
     result = evaluate_untrained_baseline(trained, point_nav(), adaptation_steps=1, episodes_per_step=1, n_tasks=3)
     assert result.returns.shape == (3, 2)
+    assert "meta-trained value network" in result.to_dict()["untrained_baseline"]
 
 
 def test_real_ml10_family_tiny_budget() -> None:

@@ -315,17 +315,29 @@ def test_vec_env_runs_tasks_in_waves() -> None:
     assert callback.timesteps[:2] == [2, 4]
 
 
-@pytest.mark.parametrize("first_order", [False, True])
-def test_tiny_budget_on_real_ml10(first_order: bool, tmp_path: Path) -> None:
-    env = gym.make("ML10-train-v0", max_episode_steps=10)
-    model = MAMLTRPO(
-        "MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0, n_workers=1
-    )
-    model.set_logger(configure(str(tmp_path), ["csv"]))
-    model.learn(model.steps_per_iteration)
-    header, row = (tmp_path / "progress.csv").read_text().splitlines()[:2]
-    values = dict(zip(header.split(","), row.split(","), strict=True))
-    families = [k.split("/")[-1] for k in values if k.startswith("meta/post_adapt_success/")]
-    sampled = {task.family for task in model.env.get_attr("_task")}
-    assert sorted(families) == sorted(sampled) and len(families) == 2
-    assert np.isfinite(float(values["meta/post_adapt_return"]))
+def test_tiny_budget_on_real_ml10_updates_the_policy_and_first_order_differs_from_second(tmp_path: Path) -> None:
+    final: dict[bool, dict[str, th.Tensor]] = {}
+    for first_order in (False, True):
+        env = gym.make("ML10-train-v0", max_episode_steps=10)
+        model = MAMLTRPO(
+            "MlpPolicy", env, meta_batch_size=2, episodes_per_task=1, first_order=first_order, seed=0, n_workers=1
+        )
+        initial = actor_state(model)
+        logs = tmp_path / str(first_order)
+        model.set_logger(configure(str(logs), ["csv"]))
+        model.learn(model.steps_per_iteration)
+        header, row = (logs / "progress.csv").read_text().splitlines()[:2]
+        values = dict(zip(header.split(","), row.split(","), strict=True))
+        families = [k.split("/")[-1] for k in values if k.startswith("meta/post_adapt_success/")]
+        sampled = {task.family for task in model.env.get_attr("_task")}
+        assert sorted(families) == sorted(sampled) and len(families) == 2
+        assert np.isfinite(float(values["meta/post_adapt_return"]))
+        # An outer step was accepted within the trust region, and it moved every actor parameter.
+        assert float(values["train/line_search_success"]) == 1.0 and float(values["train/surrogate_improvement"]) > 0
+        assert 0.0 < float(values["train/kl"]) <= model.target_kl
+        final[first_order] = actor_state(model)
+        for name in model._actor_names:
+            assert not th.equal(final[first_order][name], initial[name]), (first_order, name)
+    # Same seed, same data: only the meta-gradient differs, so FOMAML must land elsewhere than MAML.
+    for name in model._actor_names:
+        assert not th.allclose(final[True][name], final[False][name]), name

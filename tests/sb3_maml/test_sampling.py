@@ -155,3 +155,26 @@ def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
     assert time.monotonic() - start < 50 and sampler.restarts == 1  # detected after ~10 s, not the 60 s hang
     assert rollouts.observations.shape == (4, 20, 2)
     sampler.close()
+
+
+@pytest.mark.parametrize("env_id", ["MAML-PointNav-v0", "TestBandit-v0"])
+def test_deterministic_collection_takes_the_mode_and_its_log_prob_when_asked(env_id: str) -> None:
+    model = MAMLTRPO("MlpPolicy", gym.make(env_id, max_episode_steps=5), seed=0, **TINY)
+    names = adaptation.actor_parameter_names(model.policy)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, names), 4)
+    with th.no_grad():
+        params = {k: v + 0.3 * th.randn(v.shape, generator=th.Generator().manual_seed(1)) for k, v in params.items()}
+    tasks = model.sample_tasks(4)
+    sampler = VecEnvSampler(model.env, model.policy)
+    greedy = sampler.collect(tasks, params, 10, lambda *_: True, 2, deterministic=True)
+    sampled = sampler.collect(tasks, params, 10, lambda *_: True, 2)
+    dist = adaptation.distribution(model.policy, params, th.as_tensor(greedy.observations))
+    if env_id.startswith("MAML"):
+        expected = dist.distribution.mean  # type: ignore[union-attr]
+    else:  # SB3's mode() takes the argmax over dim 1, which is not the action dim of (T, N, n) logits
+        expected = dist.distribution.logits.argmax(dim=-1, keepdim=True).float()  # type: ignore[union-attr]
+    np.testing.assert_allclose(greedy.actions, expected.numpy(), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(
+        greedy.log_probs, adaptation.log_prob(dist, th.as_tensor(greedy.actions)).detach().numpy(), rtol=1e-5, atol=1e-5
+    )
+    assert not np.array_equal(sampled.actions, greedy.actions)  # the default still samples

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 import ml10_gym
-from sb3_maml.cli import build_parser, main
+from sb3_maml.cli import _config, build_parser, main
+from sb3_maml.experiment import ExperimentConfig
 from sb3_maml.reporting.report import FIGURES
 
 OUTPUTS = (*FIGURES, "results.json", "results.md")
@@ -37,6 +38,9 @@ def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:
     assert results["missing"] == []
     markdown = (smoke_run / "results.md").read_text()
     assert "| test | " in markdown and "omits push and pick-place" in markdown
+    assert results["evaluation"]["deterministic"] is False and "Stochastic evaluation" in markdown
+    assert "meta-trained value network" in results["evaluation"]["untrained_baseline"]
+    assert f"- The untrained baseline is {results['evaluation']['untrained_baseline']}." in markdown
     assert (smoke_run / "model.zip").is_file() and list((smoke_run / "checkpoints").glob("*.zip"))
 
 
@@ -76,10 +80,15 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
         "5",
         "--max-episode-steps",
         "10",
+        "--deterministic",
     ]
     assert main(args) == 0
     final = json.loads((out / "final_evaluation.json").read_text())
     assert len(final["test"]["maml"]["returns"]) == 5 and len(final["test"]["maml"]["returns"][0]) == 2
+    assert final["deterministic"] and all(final["test"][who]["deterministic"] for who in ("maml", "baseline"))
+    results = json.loads((out / "results.json").read_text())
+    assert results["evaluation"]["deterministic"] is True
+    assert "Deterministic evaluation" in (out / "results.md").read_text()
     assert (out / "fig2_adaptation_steps.png").is_file() and (out / "fig5_test_tasks.png").is_file()
 
 
@@ -92,6 +101,7 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
         (["train", "--out", "x", "--meta-batch-size", "two"], "expected an integer"),
         (["train", "--out", "x", "--baseline", "critic"], "invalid choice"),
         (["train"], "--out"),
+        (["evaluate", "m.zip", "--out", "x", "--deterministic", "--stochastic"], "not allowed with argument"),
     ],
 )
 def test_bad_flags_are_refused_with_the_reason(argv: list[str], message: str, capsys: pytest.CaptureFixture) -> None:
@@ -99,6 +109,16 @@ def test_bad_flags_are_refused_with_the_reason(argv: list[str], message: str, ca
         build_parser().parse_args(argv)
     assert excinfo.value.code == 2
     assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["train", "reproduce"])
+def test_deterministic_flag_reaches_the_configuration_when_given(command: str) -> None:
+    def config(*flags: str) -> ExperimentConfig:
+        return _config(build_parser().parse_args([command, "--out", "x", *flags]))
+
+    assert config().deterministic_eval is False  # the paper's protocol
+    assert config("--deterministic").deterministic_eval is True
+    assert config("--stochastic").deterministic_eval is False
 
 
 def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:

@@ -51,6 +51,20 @@ def test_same_tasks_every_time() -> None:
     assert (first.returns == second.returns).all()  # same tasks, same seed, unchanged model
 
 
+def test_deterministic_evaluations_are_recorded_as_such_when_asked(tmp_path: Path) -> None:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    stochastic = MetaEvalCallback(point_nav(), n_tasks=2, episodes_per_step=1)
+    deterministic = MetaEvalCallback(
+        point_nav(), n_tasks=2, episodes_per_step=1, deterministic=True, history_path=tmp_path / "h.json"
+    )
+    for callback in (stochastic, deterministic):
+        callback.init_callback(model)
+    sampled, greedy = stochastic.evaluate(record=False), deterministic.evaluate(record=False)
+    assert not sampled.deterministic and greedy.deterministic
+    assert not (sampled.returns == greedy.returns).all()
+    assert json.loads((tmp_path / "h.json").read_text())[0]["result"]["deterministic"] is True
+
+
 @pytest.mark.parametrize("kwargs", [{"eval_freq": 0}, {"n_tasks": 0}, {"adaptation_steps": 0}])
 def test_bad_arguments(kwargs: dict) -> None:
     with pytest.raises(ValueError, match="must be >= 1"):

@@ -96,8 +96,10 @@ class Sampler(Protocol):
     ) -> Rollouts:
         """Run each task for ``n_steps`` steps with its slice of the batched ``params`` (leading dim T).
 
-        :param deterministic: act with each policy's mode (Gaussian mean, most likely category) instead of
-            sampling; the log-probabilities are those of the actions taken.
+        :param deterministic: act with each task's distribution mode (a Gaussian's mean, a categorical's
+            argmax) instead of sampling, as for deterministic evaluation episodes; ``log_probs`` are those
+            of the actions taken. Training and inner steps always sample (a policy gradient needs sampled
+            actions); the resets still follow ``seed``.
         """
         ...
 

@@ -128,7 +128,7 @@ def fit_value_network(
 
 def meta_statistics(first: PhaseBatch, last: PhaseBatch) -> dict[str, float]:
     """The paper's curves: episode returns, successes and policy losses before and after adaptation, and
-    the post-adaptation success of each family (``info["task_name"]``)."""
+    the success of each family (``info["task_name"]``) before and after adaptation."""
     out = {}
     for label, phase in (("pre_adapt", first), ("post_adapt", last)):
         rollouts = phase.rollouts
@@ -136,10 +136,10 @@ def meta_statistics(first: PhaseBatch, last: PhaseBatch) -> dict[str, float]:
         out[f"meta/{label}_success"] = safe_mean([s for task in rollouts.episode_successes for s in task])
         out[f"meta/{label}_loss"] = float(phase.policy_loss.mean())
         out[f"meta/{label}_unstable_steps"] = float(rollouts.unstable_steps)
-    by_family: dict[str, list[float]] = defaultdict(list)
-    for name, successes in zip(last.rollouts.task_names, last.rollouts.episode_successes, strict=True):
-        if name is not None:
-            by_family[name].extend(successes)
-    for name, successes in sorted(by_family.items()):
-        out[f"meta/post_adapt_success/{name}"] = safe_mean(successes)
+        by_family: dict[str, list[float]] = defaultdict(list)
+        for name, successes in zip(rollouts.task_names, rollouts.episode_successes, strict=True):
+            if name is not None:
+                by_family[name].extend(successes)
+        for name, successes in sorted(by_family.items()):
+            out[f"meta/{label}_success/{name}"] = safe_mean(successes)
     return out

@@ -182,16 +182,13 @@ def final_evaluation(
     results["test"]["maml"] = evaluate_adaptation(model, test_env, **common).to_dict()
     results["test"]["baseline"] = evaluate_untrained_baseline(model, test_env, **common).to_dict()
     if include_train:
+        # Training tasks over the same 0..K steps as the held-out ones, with the baseline, so a study can
+        # report both splits alike.
         train_env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
+        on_train = {**common, "n_tasks": config.final_train_tasks}
         results["train"] = {
-            "maml": evaluate_adaptation(
-                model,
-                train_env,
-                adaptation_steps=config.num_inner_steps,
-                episodes_per_step=config.eval_episodes,
-                n_tasks=config.final_train_tasks,
-                seed=seed,
-            ).to_dict()
+            "maml": evaluate_adaptation(model, train_env, **on_train).to_dict(),
+            "baseline": evaluate_untrained_baseline(model, train_env, **on_train).to_dict(),
         }
     write_json_atomic(out / "final_evaluation.json", results)
     return results

@@ -75,7 +75,37 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         2,
         "spaces do not match|Observation spaces",
     ),
+    "study-other-configuration": (
+        lambda tmp: _study_config(tmp) and main(["study", "--smoke", "--out", str(tmp), "--iterations", "1"]),
+        2,
+        "iterations: 2 there, 1 asked",
+    ),
+    "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
+    "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
+    "study-seeds": (lambda tmp: main(["study", "--out", str(tmp), "--seeds", "1", "1"]), 2, r"repeats \[1\]"),
 }
+
+
+def _study_config(tmp: Path) -> bool:
+    """A study directory started with the smoke configuration."""
+    import dataclasses
+    import json
+
+    from sb3_maml.experiment import CONFIGS
+
+    (tmp / "study_config.json").write_text(json.dumps({"config": dataclasses.asdict(CONFIGS["smoke"]), "seeds": [0]}))
+    return True
+
+
+def _two_runs(tmp: Path) -> list[str]:
+    """Two finished run directories whose configurations differ in the number of iterations."""
+    import json
+
+    for name, iterations in (("a", 2), ("b", 3)):
+        (tmp / name).mkdir()
+        (tmp / name / "config.json").write_text(json.dumps({"config": {"iterations": iterations}, "seed": 0}))
+        (tmp / name / "final_evaluation.json").write_text(json.dumps({"seed": 0, "test": {}}))
+    return [str(tmp / "a"), str(tmp / "b")]
 
 
 def _vec_env(n: int) -> object:

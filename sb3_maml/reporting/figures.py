@@ -1,16 +1,27 @@
-"""The paper's five figures, drawn from a run's logs (matplotlib, written as PNG)."""
+"""The paper's five figures, drawn from a run's logs, and a study's figures over seeds (matplotlib, PNG)."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from sb3_maml.evaluation import AdaptationResult
 
 PAPER_COLOUR, OURS_COLOUR, BASELINE_COLOUR = "#9e9e9e", "#1f77b4", "#ff7f0e"
+PRE_COLOUR, POST_COLOUR = "#d62728", "#2ca02c"
+GAP_WINDOW = 10
+"""Iterations of the running mean drawn over the per-iteration adaptation gap in figure 1."""
+
+
+class Band(NamedTuple):
+    """A mean over seeds and its interval (``low``/``high`` ``None``: no interval, e.g. one seed)."""
+
+    mean: np.ndarray
+    low: np.ndarray | None
+    high: np.ndarray | None
 
 
 def _pyplot() -> Any:
@@ -33,8 +44,53 @@ def _column(rows: Sequence[Mapping[str, str]], key: str) -> tuple[np.ndarray, np
     return x, y
 
 
+def adaptation_gap(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
+    """Figure 1: what one inner step does on the sampled training tasks, per meta-iteration.
+
+    Top: the mean episode return before and after adaptation. Middle and bottom: the gap, return and
+    success after minus before, with a running mean over :data:`GAP_WINDOW` iterations. The paper's
+    figure 1 shows the policy loss before and after adaptation for this purpose, but with per-task
+    normalised advantages that loss is about 0 by construction (:func:`policy_loss` still draws it);
+    the gap in return and success on the same tasks is what adaptation is meant to deliver.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    x_pre, pre = _column(rows, "meta/pre_adapt_return")
+    x_post, post = _column(rows, "meta/post_adapt_return")
+    axes[0].plot(x_pre, pre, color=PRE_COLOUR, label="before adaptation", linewidth=1.2)
+    axes[0].plot(x_post, post, color=POST_COLOUR, label="after adaptation", linewidth=1.2)
+    axes[0].set_ylabel("mean episode return")
+    axes[0].set_title("Sampled training tasks, before and after the inner step(s)")
+    axes[0].legend(fontsize=8)
+    for ax, (key, scale, label) in zip(
+        axes[1:],
+        (("return", 1.0, "return gain (after - before)"), ("success", 100.0, "success gain (points)")),
+        strict=True,
+    ):
+        x, before = _column(rows, f"meta/pre_adapt_{key}")
+        _, after = _column(rows, f"meta/post_adapt_{key}")
+        if len(before) == len(after):
+            gap = scale * (after - before)
+            ax.plot(x, gap, color=OURS_COLOUR, alpha=0.35, linewidth=1.0, label="per iteration")
+            window = max(1, min(GAP_WINDOW, len(gap)))
+            smooth = np.convolve(gap, np.ones(window) / window, mode="valid")
+            ax.plot(x[window - 1 :], smooth, color=OURS_COLOUR, linewidth=2.0, label=f"running mean of {window}")
+        ax.axhline(0.0, color="black", linewidth=0.6)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.xaxis.set_major_locator(_integer_ticks())
+    axes[-1].set_xlabel("meta-training iteration")
+    return _save(fig, path)
+
+
 def policy_loss(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
-    """Figure 1: the policy loss before and after the inner step, per meta-iteration."""
+    """The paper's figure 1 quantity: the policy loss before and after the inner step, per meta-iteration.
+
+    With per-task normalised advantages it is noise around 0 by construction; :func:`adaptation_gap` is
+    figure 1 now, and this one is kept for comparison with the paper.
+    """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     for key, label, colour in (
@@ -47,7 +103,7 @@ def policy_loss(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     ax.xaxis.set_major_locator(_integer_ticks())
     ax.set_xlabel("meta-training iteration")
     ax.set_ylabel("policy loss  -mean(log pi(a|s) * A)")
-    ax.set_title("Policy loss on the sampled training tasks, before and after adaptation")
+    ax.set_title("Policy loss before and after adaptation (about 0 by construction)")
     ax.legend()
     ax.grid(alpha=0.3)
     return _save(fig, path)
@@ -139,6 +195,74 @@ def family_success(
     ax.set_title(title)
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def _draw_band(ax: Any, x: np.ndarray, band: Band, colour: str, label: str, linestyle: str = "-") -> None:
+    ax.plot(x, band.mean, color=colour, linestyle=linestyle, label=label, linewidth=1.5)
+    if band.low is not None and band.high is not None:
+        ax.fill_between(x, band.low, band.high, color=colour, alpha=0.2, linewidth=0)
+
+
+def study_learning_curves(panels: Mapping[str, Mapping[str, tuple[np.ndarray, Band]]], runs: int, path: Path) -> Path:
+    """A study's learning curves: one panel per split, each curve a mean over seeds with its 95% band.
+
+    :param panels: panel title -> curve label -> (iterations, band); the first curve of a panel is drawn
+        dashed (before adaptation), the others solid.
+    """
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
+    for ax, (title, curves) in zip(axes.flat, panels.items(), strict=True):
+        for i, (label, (x, band)) in enumerate(curves.items()):
+            colour = PRE_COLOUR if i == 0 else POST_COLOUR
+            _draw_band(ax, x, band, colour, label, linestyle="--" if i == 0 else "-")
+        ax.set_title(title)
+        ax.set_xlabel("outer steps taken (meta-training iterations)")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(bottom=0)
+        ax.xaxis.set_major_locator(_integer_ticks())
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"Success during meta-training: mean over {runs} seed(s), 95% stratified-bootstrap band")
+    return _save(fig, path)
+
+
+def study_family_success(
+    panels: Mapping[str, tuple[Sequence[str], Mapping[str, Band], Sequence[float]]], runs: int, path: Path
+) -> Path:
+    """A study's final success per family: bars of the mean over seeds with 95% intervals, the paper's beside.
+
+    :param panels: panel title -> (families, series label -> band over the families, the paper's values).
+    """
+    plt = _pyplot()
+    widest = max(len(families) for families, _, _ in panels.values())
+    fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 1.2 * widest), 4 * len(panels)), squeeze=False)
+    colours = (PRE_COLOUR, POST_COLOUR, BASELINE_COLOUR, OURS_COLOUR)
+    for ax, (title, (families, series, paper)) in zip(axes.flat, panels.items(), strict=True):
+        x = np.arange(len(families))
+        width = 0.8 / (len(series) + 1)
+        for i, (label, band) in enumerate(series.items()):
+            errors = None
+            if band.low is not None and band.high is not None:
+                errors = np.vstack([band.mean - band.low, band.high - band.mean])
+            ax.bar(
+                x + (i - len(series) / 2) * width,
+                band.mean,
+                width,
+                yerr=errors,
+                capsize=2,
+                label=label,
+                color=colours[i % len(colours)],
+            )
+        ax.bar(x + (len(series) / 2) * width, paper, width, color=PAPER_COLOUR, label="paper (k=1)")
+        ax.set_xticks(x)
+        ax.set_xticklabels(families, rotation=30, ha="right")
+        ax.set_ylabel("success rate (%)")
+        ax.set_ylim(0, 100)
+        ax.set_title(title)
+        ax.legend(fontsize=7)
+        ax.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"Final success per family: mean over {runs} seed(s), 95% stratified-bootstrap intervals")
     return _save(fig, path)
 
 

@@ -31,6 +31,7 @@ from sb3_maml.reporting import figures
 logger = logging.getLogger(__name__)
 
 FIGURES = (
+    "fig1_adaptation_gap.png",
     "fig1_policy_loss.png",
     "fig2_adaptation_steps.png",
     "fig3_train_test_success.png",
@@ -90,20 +91,54 @@ def _percent_by_family(result: AdaptationResult, column: int) -> dict[str, float
     return {family: 100 * values["success"][column] for family, values in result.by_family().items()}
 
 
+def _gain_by_family(result: AdaptationResult, column: int) -> dict[str, float]:
+    """Per family, success after ``column`` steps minus before any step, in percentage points."""
+    return {
+        family: 100 * (values["success"][column] - values["success"][0])
+        for family, values in result.by_family().items()
+    }
+
+
+def _from_result(out: dict[str, Any], split: str, result: AdaptationResult, column: int) -> None:
+    """Fill ``out``'s success and adaptation-gain entries of ``split`` from an adaptation result."""
+    out["final_success_percent"][split] = 100 * result.mean_success(column)
+    out[f"{split}_families_percent"] = _percent_by_family(result, column)
+    out["gain_points"][split] = 100 * (result.mean_success(column) - result.mean_success(0))
+    out[f"{split}_families_gain_points"] = _gain_by_family(result, column)
+
+
+def _gains_from_logs(out: dict[str, Any], tail: list[dict[str, str]]) -> None:
+    """Training's adaptation gain from the last rows of ``progress.csv`` (per family where both are logged)."""
+
+    def mean(key: str) -> float | None:
+        values = [float(r[key]) for r in tail if r.get(key) not in (None, "")]
+        return float(np.mean(values)) if values else None
+
+    pre, post = mean("meta/pre_adapt_success"), mean("meta/post_adapt_success")
+    if pre is not None and post is not None:
+        out["gain_points"]["train"] = 100 * (post - pre)
+    for family in TRAIN_TASKS:
+        before, after = mean(f"meta/pre_adapt_success/{family}"), mean(f"meta/post_adapt_success/{family}")
+        if before is not None and after is not None:
+            out["train_families_gain_points"][family] = 100 * (after - before)
+
+
 def final_success(logs: RunLogs) -> dict[str, Any]:
     """This run's final success after adaptation, overall and per family, and where each number comes from."""
     out: dict[str, Any] = {
         "final_success_percent": {},
         "train_families_percent": {},
         "test_families_percent": {},
+        "gain_points": {},
+        "train_families_gain_points": {},
+        "test_families_gain_points": {},
     }
     sources = {}
     column = logs.inner_steps
 
     def from_final(split: str, result: AdaptationResult, what: str) -> None:
         step = min(column, result.adaptation_steps)
-        out["final_success_percent"][split] = 100 * result.mean_success(step)
-        out[f"{split}_families_percent"] = _percent_by_family(result, step)
+        _from_result(out, split, result, step)
         sources[split] = f"final evaluation, {len(result.task_names)} {what} tasks, after {step} step(s)"
 
     test = logs.result("test", "maml")
@@ -111,8 +146,7 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
         from_final("test", test, "held-out")
     elif logs.history:
         last = AdaptationResult.from_dict(logs.history[-1]["result"])
-        out["final_success_percent"]["test"] = 100 * last.mean_success(-1)
-        out["test_families_percent"] = _percent_by_family(last, -1)
+        _from_result(out, "test", last, last.adaptation_steps)
         sources["test"] = f"last evaluation during training (after {logs.history[-1]['iteration']} iterations)"
     train = logs.result("train", "maml")
     if train is not None:
@@ -126,6 +160,7 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
             values = [float(r[key]) for r in tail if (key := f"meta/post_adapt_success/{family}") in r and r[key]]
             if values:
                 out["train_families_percent"][family] = 100 * float(np.mean(values))
+        _gains_from_logs(out, tail)
         sources["train"] = f"training logs, mean of the last {len(tail)} iterations"
     out["sources"] = sources
     return out
@@ -146,6 +181,12 @@ def make_report(directory: str | Path) -> dict[str, Any]:
             missing.append(f"{name} (needs {needs})")
             logger.warning("skipping %s: it needs %s", name, needs)
 
+    draw(
+        "fig1_adaptation_gap.png",
+        "progress.csv",
+        bool(logs.progress),
+        lambda p: figures.adaptation_gap(logs.progress, p),
+    )
     draw(
         "fig1_policy_loss.png",
         "progress.csv",
@@ -214,6 +255,23 @@ def _fmt(value: float | None) -> str:
     return "-" if value is None or not np.isfinite(value) else f"{value:.1f}"
 
 
+def _signed(value: float | None) -> str:
+    return "-" if value is None or not np.isfinite(value) else f"{value:+.1f}"
+
+
+FIGURE_1_NOTE = (
+    "## Figure 1",
+    "",
+    "The paper's figure 1 plots the policy loss before and after adaptation to show a steady pre/post gap "
+    "during training. With per-task normalised advantages (zero mean, unit variance per task) that loss is about "
+    "0 by construction, so its curves are noise around zero (`fig1_policy_loss.png` still draws them, and "
+    "`progress.csv` keeps `meta/pre_adapt_loss` and `meta/post_adapt_loss`). `fig1_adaptation_gap.png` shows "
+    "instead what the inner step is meant to deliver, on the very tasks it adapted to: the mean episode return "
+    "before and after adaptation, and the gap in return and in success (after minus before) at every iteration, "
+    "with a running mean. A gap that stays above 0 is the steady pre/post difference the paper's figure 1 claims.",
+)
+
+
 def results_markdown(results: dict[str, Any]) -> str:
     """``results.md``: this run's numbers beside the paper's, the run's configuration, and the caveats."""
     paper, ours = results["paper"], results["ours"]
@@ -225,12 +283,15 @@ def results_markdown(results: dict[str, Any]) -> str:
         "",
         "## Final success after adaptation (%)",
         "",
-        "| split | this run | paper | this run's source |",
-        "| --- | --- | --- | --- |",
+        "Gain: success after adaptation minus before any step, on the same tasks (percentage points).",
+        "",
+        "| split | this run | gain | paper | this run's source |",
+        "| --- | --- | --- | --- | --- |",
     ]
+    gains = ours.get("gain_points", {})
     for split in ("train", "test"):
         lines.append(
-            f"| {split} | {_fmt(ours['final_success_percent'].get(split))} | "
+            f"| {split} | {_fmt(ours['final_success_percent'].get(split))} | {_signed(gains.get(split))} | "
             f"{_fmt(paper['final_success_percent'][split])} | {ours['sources'].get(split, 'not measured')} |"
         )
     for split, families in (("train", TRAIN_TASKS), ("test", TEST_TASKS)):
@@ -238,23 +299,29 @@ def results_markdown(results: dict[str, Any]) -> str:
             "",
             f"## {split.capitalize()} families (%)",
             "",
-            "| family | this run | paper |",
-            "| --- | --- | --- |",
+            "| family | this run | gain | paper |",
+            "| --- | --- | --- | --- |",
         ]
+        family_gains = ours.get(f"{split}_families_gain_points", {})
         for family in families:
             lines.append(
                 f"| {family} | {_fmt(ours[f'{split}_families_percent'].get(family))} | "
-                f"{_fmt(paper[f'{split}_families_percent'].get(family))} |"
+                f"{_signed(family_gains.get(family))} | {_fmt(paper[f'{split}_families_percent'].get(family))} |"
             )
     if results["adaptation_steps"]:
-        lines += ["", "## Held-out adaptation: return (success %) after k gradient steps", ""]
+        lines += ["", "## Held-out adaptation: return (success %; gain in points over k=0) after k gradient steps", ""]
         steps = len(next(iter(next(iter(results["adaptation_steps"].values())).values()))["returns"])
         lines += ["| family | who | " + " | ".join(f"k={k}" for k in range(steps)) + " |"]
         lines += ["| --- | --- | " + " | ".join("---" for _ in range(steps)) + " |"]
         for who, by_family in results["adaptation_steps"].items():
             for family, values in by_family.items():
-                cells = [f"{r:.1f} ({100 * s:.0f})" for r, s in zip(values["returns"], values["success"], strict=True)]
+                first = values["success"][0]
+                cells = [
+                    f"{r:.1f} ({100 * s:.0f}{'' if k == 0 else f'; {100 * (s - first):+.0f}'})"
+                    for k, (r, s) in enumerate(zip(values["returns"], values["success"], strict=True))
+                ]
                 lines.append(f"| {family} | {who} | " + " | ".join(cells) + " |")
+    lines += ["", *FIGURE_1_NOTE]
     lines += ["", "## Configuration", "", "```json", json.dumps(results["config"], indent=1), "```"]
     lines += ["", "## Notes", ""]
     lines += [f"- {note}" for note in paper["notes"]]

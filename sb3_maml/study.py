@@ -1,0 +1,192 @@
+"""``ml10-maml study``: the experiment once per seed, resumable as a whole, then its aggregate over seeds.
+
+A study directory holds ``study_config.json`` (the configuration and the seeds asked for) and one run
+directory per seed, ``seed-<k>/``, each written by :func:`sb3_maml.experiment.reproduce`. Running a study
+again (or ``ml10-maml study --resume DIR``) continues it:
+
+- a seed whose ``final_evaluation.json`` exists is finished and kept as it is (its report is remade only
+  if ``results.json`` is missing);
+- a seed with a checkpoint is resumed from its newest checkpoint by the experiment's own resume, which
+  gives the same result as an uninterrupted run (also when training had ended and the final evaluation
+  had not);
+- a seed with neither is started afresh (a directory left by a run killed before its first checkpoint is
+  cleared first).
+
+Each seed's directory must have been started with the study's configuration and its own seed; anything
+else is refused, naming the difference. Then :func:`sb3_maml.reporting.study_report.aggregate` writes
+``study.json``, ``study.md`` and the figures.
+
+Seeds run one after another (:func:`run_sequentially`). Running them side by side, for example one per
+node with ``--sampler ray``, is a matter of another executor with the same signature passed to
+:func:`run_study`: each :class:`SeedJob` is independent and writes only into its own directory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import shutil
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
+from sb3_maml.experiment import ExperimentConfig, load_run, reproduce
+from sb3_maml.reporting.report import make_report
+from sb3_maml.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
+from sb3_maml.reporting.study_report import aggregate, is_finished, seed_directory
+
+logger = logging.getLogger(__name__)
+
+STUDY_CONFIG = "study_config.json"
+SeedState = Literal["finished", "interrupted", "new"]
+
+
+@dataclass(frozen=True)
+class SeedJob:
+    """One seed of a study: where its run goes and how far it got."""
+
+    seed: int
+    directory: Path
+    state: SeedState
+
+
+Executor = Callable[[Sequence[SeedJob], ExperimentConfig, bool], None]
+"""Runs a study's seed jobs: ``executor(jobs, config, progress_bar)``."""
+
+
+def has_checkpoint(run: Path) -> bool:
+    directory = run / "checkpoints"
+    return directory.is_dir() and any(CHECKPOINT_PATTERN.search(p.name) for p in directory.iterdir())
+
+
+def seed_state(run: Path) -> SeedState:
+    """``finished`` (final evaluation written), ``interrupted`` (a checkpoint to resume from) or ``new``."""
+    if is_finished(run):
+        return "finished"
+    return "interrupted" if has_checkpoint(run) else "new"
+
+
+def _differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    return [
+        f"{key}: {a.get(key)!r} there, {b.get(key)!r} asked" for key in sorted({*a, *b}) if a.get(key) != b.get(key)
+    ]
+
+
+def check_seed_run(run: Path, config: ExperimentConfig, seed: int) -> None:
+    """Refuse a seed directory started with another configuration or seed than the study's.
+
+    :raises ValueError: naming each difference.
+    """
+    if not (run / "config.json").is_file():
+        return
+    started, started_seed = load_run(run)
+    differences = _differences(dataclasses.asdict(started), dataclasses.asdict(config))
+    if started_seed != seed:
+        differences.append(f"seed: {started_seed} there, {seed} asked")
+    if differences:
+        raise ValueError(
+            f"{run} was started with another configuration ({'; '.join(differences)}); continue it with the "
+            "options it was started with (or `ml10-maml study --resume` its study), or use another --out"
+        )
+
+
+def plan(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> list[SeedJob]:
+    """The jobs of a study, each seed's state read from its directory (checked against the configuration)."""
+    jobs = []
+    for seed in seeds:
+        run = seed_directory(out, seed)
+        check_seed_run(run, config, seed)
+        jobs.append(SeedJob(seed, run, seed_state(run)))
+    return jobs
+
+
+def run_sequentially(jobs: Sequence[SeedJob], config: ExperimentConfig, progress_bar: bool) -> None:
+    """Run the seeds one after another: finished ones are kept, interrupted ones resumed, new ones started."""
+    for job in jobs:
+        if job.state == "finished":
+            logger.info("seed %d: finished, kept (%s)", job.seed, job.directory)
+            if not (job.directory / "results.json").is_file():
+                make_report(job.directory)
+            continue
+        if job.state == "new" and job.directory.exists():
+            logger.warning("seed %d: %s has no checkpoint to resume from; starting it afresh", job.seed, job.directory)
+            shutil.rmtree(job.directory)
+        logger.info(
+            "seed %d: %s in %s", job.seed, "resuming" if job.state == "interrupted" else "starting", job.directory
+        )
+        reproduce(job.directory, config, job.seed, progress_bar=progress_bar, resume=job.state == "interrupted")
+
+
+def _check_seeds(seeds: Sequence[int]) -> list[int]:
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("a study needs at least one seed (--seeds 0 1 2)")
+    repeated = sorted({s for s in seeds if seeds.count(s) > 1})
+    if repeated:
+        raise ValueError(f"--seeds repeats {repeated}: give each seed once")
+    if any(s < 0 for s in seeds):
+        raise ValueError(f"seeds must be integers >= 0, got {seeds}")
+    return seeds
+
+
+def record_study(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> list[int]:
+    """Write (or extend) ``study_config.json``; return every seed of the study, the earlier ones first.
+
+    :raises ValueError: if the study was started with another configuration.
+    """
+    path = out / STUDY_CONFIG
+    known: list[int] = []
+    if path.is_file():
+        data = json.loads(path.read_text())
+        differences = _differences(data["config"], dataclasses.asdict(config))
+        if differences:
+            raise ValueError(
+                f"the study in {out} was started with another configuration ({'; '.join(differences)}); "
+                f"continue it with `ml10-maml study --resume {out}` or use another --out"
+            )
+        known = [int(s) for s in data["seeds"]]
+    every = [*known, *(s for s in seeds if s not in known)]
+    write_json_atomic(path, {"config": dataclasses.asdict(config), "seeds": every})
+    return every
+
+
+def load_study(out: Path) -> tuple[ExperimentConfig, list[int]]:
+    """The configuration and seeds a study directory was started with.
+
+    :raises FileNotFoundError: if ``out`` holds no ``study_config.json``.
+    """
+    path = out / STUDY_CONFIG
+    if not path.is_file():
+        raise FileNotFoundError(f"{out} is not a study directory (no {STUDY_CONFIG}): nothing to resume")
+    data = json.loads(path.read_text())
+    return ExperimentConfig(**data["config"]), [int(s) for s in data["seeds"]]
+
+
+def run_study(
+    out: Path,
+    seeds: Sequence[int],
+    config: ExperimentConfig,
+    progress_bar: bool = True,
+    executor: Executor = run_sequentially,
+    reps: int = DEFAULT_REPS,
+    bootstrap_seed: int = DEFAULT_SEED,
+) -> dict[str, Any]:
+    """Run (or continue) ``reproduce`` for each seed into ``out/seed-<k>/``, then aggregate them.
+
+    :param seeds: the seeds to run; seeds already recorded in the study are run (or kept) too.
+    :param executor: runs the seed jobs (:func:`run_sequentially`; another one may run them side by side).
+    :param reps: bootstrap replications of the aggregate.
+    :param bootstrap_seed: seed of the bootstrap.
+    :returns: the aggregate (``study.json``'s content).
+    """
+    seeds = _check_seeds(seeds)
+    out.mkdir(parents=True, exist_ok=True)
+    every = record_study(out, seeds, config)
+    jobs = plan(out, every, config)
+    states = ", ".join(f"{job.seed}: {job.state}" for job in jobs)
+    logger.info("study in %s, %d seed(s) (%s)", out, len(jobs), states)
+    executor(jobs, config, progress_bar)
+    return aggregate([out], out, reps=reps, seed=bootstrap_seed)

@@ -1,0 +1,234 @@
+"""ml10-maml study: aggregation checked against numbers computed by hand, resume semantics, and --smoke end to end."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ml10_gym
+from sb3_maml.cli import main
+from sb3_maml.evaluation import AdaptationResult
+from sb3_maml.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.reporting.statistics import bootstrap, iqm
+from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs
+from sb3_maml.study import check_seed_run, plan, seed_state
+
+CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_adaptation_steps=1))
+
+# Success of each task (rows) after 0 and 1 adaptation steps (columns), per seed; two tasks per family.
+TEST_SUCCESS = {
+    0: {"door-close": [[0.8, 1.0], [0.6, 0.8]], "lever-pull": [[0.0, 0.1], [0.0, 0.1]]},
+    1: {"door-close": [[1.0, 1.0], [0.8, 1.0]], "lever-pull": [[0.2, 0.2], [0.0, 0.0]]},
+    2: {"door-close": [[0.5, 0.6], [0.5, 0.6]], "lever-pull": [[0.0, 0.3], [0.0, 0.1]]},
+}
+# Family means in percent, seed x family, worked out by hand from TEST_SUCCESS:
+#   k=0: seed 0 (70, 0), seed 1 (90, 10), seed 2 (50, 0)
+#   k=1: seed 0 (90, 10), seed 1 (100, 10), seed 2 (60, 20)
+#   gain k=1: seed 0 (20, 10), seed 1 (10, 0), seed 2 (10, 20)
+TRAIN_SUCCESS = {seed: {"reach": [[0.1 * seed, 0.2 * seed]], "push": [[0.0, 0.5]]} for seed in TEST_SUCCESS}
+
+
+def adaptation_result(by_family: dict[str, list[list[float]]], seed: int) -> dict:
+    names = [family for family, rows in by_family.items() for _ in rows]
+    success = np.array([row for rows in by_family.values() for row in rows])
+    returns = 100 * success + 1.0
+    return AdaptationResult(names, returns, success, np.full(success.shape, 2), 2, seed).to_dict()
+
+
+def write_run(directory: Path, seed: int, config: dict | None = None, finished: bool = True) -> Path:
+    """A run directory as `reproduce` leaves it, from the hand-written successes above."""
+    directory.mkdir(parents=True)
+    (directory / "config.json").write_text(json.dumps({"config": config or CONFIG, "seed": seed}))
+    with open(directory / "progress.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["time/iterations", "meta/pre_adapt_success", "meta/post_adapt_success"])
+        writer.writerows([[1, 0.1 * seed, 0.2 * seed], [2, 0.3, 0.4 + 0.1 * seed]])
+    history = [
+        {"iteration": i, "result": adaptation_result({"door-close": [[0.1 * i, 0.1 * seed]]}, seed)} for i in (0, 1)
+    ]
+    (directory / "eval_history.json").write_text(json.dumps(history))
+    if finished:
+        final = {
+            "seed": seed,
+            "test": {
+                "maml": adaptation_result(TEST_SUCCESS[seed], seed),
+                "baseline": adaptation_result({f: [[0.0, 0.0]] * 2 for f in TEST_SUCCESS[seed]}, seed),
+            },
+            "train": {"maml": adaptation_result(TRAIN_SUCCESS[seed], seed)},
+        }
+        (directory / "final_evaluation.json").write_text(json.dumps(final))
+    return directory
+
+
+@pytest.fixture
+def fixture_study(tmp_path: Path) -> Path:
+    for seed in TEST_SUCCESS:
+        write_run(tmp_path / "study" / f"seed-{seed}", seed)
+    return tmp_path / "study"
+
+
+def test_aggregate_matches_iqm_and_means_computed_by_hand_when_three_seeds_are_finished(fixture_study: Path) -> None:
+    study = aggregate([fixture_study], fixture_study, reps=500)
+    test = study["splits"]["test"]["maml"]
+    assert test["families"] == ["door-close", "lever-pull"] and test["steps"] == [0, 1]
+    success, gain = test["success_percent"], test["success_gain_points"]
+    # IQM of 6 scores: drop the lowest and the highest (25% each), average the middle 4.
+    assert success["iqm"][0]["value"] == pytest.approx((0 + 10 + 50 + 70) / 4)
+    assert success["mean"][0]["value"] == pytest.approx((70 + 0 + 90 + 10 + 50 + 0) / 6)
+    assert success["iqm"][1]["value"] == pytest.approx((10 + 20 + 60 + 90) / 4)
+    assert success["mean"][1]["value"] == pytest.approx((90 + 10 + 100 + 10 + 60 + 20) / 6)
+    assert gain["iqm"][1]["value"] == pytest.approx((10 + 10 + 10 + 20) / 4)
+    assert gain["mean"][1]["value"] == pytest.approx((20 + 10 + 10 + 0 + 10 + 20) / 6)
+    assert gain["mean"][0]["value"] == 0.0
+    door_close, lever_pull = success["families"]
+    assert door_close[1]["value"] == pytest.approx((90 + 100 + 60) / 3)
+    assert lever_pull[0]["value"] == pytest.approx((0 + 10 + 0) / 3)
+    assert gain["families"][0][1]["value"] == pytest.approx((20 + 10 + 10) / 3)
+    assert test["return"]["mean"][0]["value"] == pytest.approx(1 + (70 + 0 + 90 + 10 + 50 + 0) / 6)
+    assert study["splits"]["test"]["baseline"]["success_percent"]["mean"][1]["value"] == 0.0
+    assert "baseline" not in study["splits"]["train"]  # the fixture's training split has none
+    assert [run["seed"] for run in study["runs"]] == [0, 1, 2]
+    # Held-out curve: each seed's mean success after adaptation at iteration 1 is 10 * seed percent.
+    assert study["curves"]["test"]["post"][1]["value"] == pytest.approx((0 + 10 + 20) / 3)
+    for name in STUDY_FIGURES:
+        assert (fixture_study / name).stat().st_size > 0
+    markdown = (fixture_study / "study.md").read_text()
+    assert "| test | MAML-TRPO | 1 | 45.0 [" in markdown and "| 13.2 |" in markdown  # the paper's k=1 number
+    assert json.loads((fixture_study / "study.json").read_text())["splits"] == study["splits"]
+
+
+def test_every_interval_contains_its_estimate_and_lies_within_the_scores_when_seeds_differ(
+    fixture_study: Path,
+) -> None:
+    study = aggregate([fixture_study], fixture_study, reps=500)
+    estimates = []
+    for by_who in study["splits"].values():
+        for summary in by_who.values():
+            for quantity in ("success_percent", "success_gain_points", "return", "return_gain"):
+                estimates += summary[quantity]["iqm"] + summary[quantity]["mean"]
+                estimates += [e for row in summary[quantity]["families"] for e in row]
+    assert estimates
+    for estimate in estimates:
+        assert estimate["low"] <= estimate["value"] + 1e-9 and estimate["value"] <= estimate["high"] + 1e-9
+    door_close = study["splits"]["test"]["maml"]["success_percent"]["families"][0][1]
+    assert 60 <= door_close["low"] < door_close["high"] <= 100  # seeds scored 90, 100 and 60
+
+
+def test_intervals_are_reproducible_for_a_bootstrap_seed_and_leave_numpy_alone_when_run_twice(
+    fixture_study: Path,
+) -> None:
+    state = np.random.get_state()[1].copy()  # noqa: NPY002
+    first = aggregate([fixture_study], fixture_study, reps=300, seed=3)["splits"]
+    assert np.array_equal(np.random.get_state()[1], state)  # noqa: NPY002
+    np.random.seed(12345)  # noqa: NPY002  # the global state must not matter
+    assert aggregate([fixture_study], fixture_study, reps=300, seed=3)["splits"] == first
+    other = aggregate([fixture_study], fixture_study, reps=300, seed=4)["splits"]
+    assert other["test"]["maml"]["success_percent"]["mean"] != first["test"]["maml"]["success_percent"]["mean"]
+
+
+def test_iqm_trims_a_quarter_from_each_end_when_given_eight_scores() -> None:
+    from rliable.metrics import aggregate_iqm
+
+    scores = np.array([[0.0, 1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 100.0]])
+    assert float(iqm(scores)) == pytest.approx((2 + 3 + 4 + 5) / 4)
+    many = np.random.default_rng(0).random((3, 7, 4))
+    assert iqm(many, axis=(0, 1)) == pytest.approx([aggregate_iqm(many[..., k]) for k in range(4)])
+    point, low, high = bootstrap(scores[:1], lambda x: np.array([x.mean()]))
+    assert point[0] == pytest.approx(1.5) and low is None and high is None  # one run: no interval
+
+
+def test_unfinished_runs_are_skipped_and_listed_when_aggregating(fixture_study: Path) -> None:
+    write_run(fixture_study / "seed-7", 7, finished=False)
+    runs, skipped = find_runs([fixture_study])
+    assert len(runs) == 3 and skipped[0]["directory"].endswith("seed-7")
+    aggregate([fixture_study], fixture_study, reps=100)
+    assert "Skipped: " in (fixture_study / "study.md").read_text()
+
+
+def test_runs_of_other_configurations_are_refused_when_aggregated_together(tmp_path: Path) -> None:
+    write_run(tmp_path / "a", 0)
+    write_run(tmp_path / "b", 1, config={**CONFIG, "iterations": 5})
+    with pytest.raises(ValueError, match="differ in iterations"):
+        find_runs([tmp_path / "a", tmp_path / "b"])
+
+
+def test_seed_states_read_from_the_directories_when_a_study_is_continued(fixture_study: Path) -> None:
+    config = ExperimentConfig(**CONFIG)
+    write_run(fixture_study / "seed-3", 3, finished=False)
+    (fixture_study / "seed-3" / "checkpoints").mkdir()
+    (fixture_study / "seed-3" / "checkpoints" / "maml_00001_iterations.zip").write_bytes(b"")
+    write_run(fixture_study / "seed-4", 4, finished=False)
+    states = {job.seed: job.state for job in plan(fixture_study, [0, 3, 4, 5], config)}
+    assert states == {0: "finished", 3: "interrupted", 4: "new", 5: "new"}
+    assert seed_state(fixture_study / "seed-9") == "new"
+    with pytest.raises(ValueError, match="iterations: 2 there, 3 asked"):
+        check_seed_run(fixture_study / "seed-0", dataclasses.replace(config, iterations=3), 0)
+    with pytest.raises(ValueError, match="seed: 0 there, 1 asked"):
+        check_seed_run(fixture_study / "seed-0", config, 1)
+
+
+# --smoke end to end -------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("study")
+    assert main(["study", "--smoke", "--out", str(out), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+    return out
+
+
+@pytest.mark.slow
+def test_study_smoke_runs_two_seeds_and_aggregates_them(smoke_study: Path) -> None:
+    study = json.loads((smoke_study / "study.json").read_text())
+    assert [run["seed"] for run in study["runs"]] == [0, 1] and study["skipped"] == []
+    for split, families in (("train", ml10_gym.TRAIN_TASKS), ("test", ml10_gym.TEST_TASKS)):
+        for who in ("maml", "baseline"):
+            summary = study["splits"][split][who]
+            assert summary["families"] == sorted(families) and summary["steps"] == [0, 1, 2, 3]
+    assert study["curves"]["test"]["iterations"] == [0, 1, 2] and study["curves"]["train"]["iterations"] == [0, 1]
+    assert study["figures"] == list(STUDY_FIGURES)
+    for name in ("study.md", "study_config.json", *STUDY_FIGURES):
+        assert (smoke_study / name).stat().st_size > 0
+    for seed in (0, 1):
+        assert (smoke_study / f"seed-{seed}" / "results.json").is_file()
+
+
+@pytest.mark.slow
+def test_results_report_the_adaptation_gain_of_each_family_when_a_seed_finishes(smoke_study: Path) -> None:
+    run = smoke_study / "seed-0"
+    final = json.loads((run / "final_evaluation.json").read_text())
+    results = json.loads((run / "results.json").read_text())
+    success = np.array(final["test"]["maml"]["success"])
+    assert results["ours"]["gain_points"]["test"] == pytest.approx(100 * (success[:, 1].mean() - success[:, 0].mean()))
+    for family, values in final["train"]["maml"]["by_family"].items():
+        expected = 100 * (values["success"][1] - values["success"][0])
+        assert results["ours"]["train_families_gain_points"][family] == pytest.approx(expected)
+    markdown = (run / "results.md").read_text()
+    assert "| split | this run | gain | paper |" in markdown and "## Figure 1" in markdown
+    assert (run / "fig1_adaptation_gap.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_a_finished_seed_is_kept_and_an_interrupted_one_resumed_when_the_study_runs_again(
+    smoke_study: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    kept, resumed = smoke_study / "seed-0", smoke_study / "seed-1"
+    before = {p: p.stat().st_mtime_ns for p in (kept / "model.zip", kept / "progress.csv", kept / "results.json")}
+    uninterrupted = json.loads((resumed / "final_evaluation.json").read_text())
+    rows = (resumed / "progress.csv").read_text()
+    # seed-1 as a run killed during its final evaluation leaves it: training over, no final evaluation.
+    (resumed / "final_evaluation.json").unlink()
+    (resumed / "results.json").unlink()
+    with caplog.at_level(logging.INFO):
+        assert main(["study", "--resume", str(smoke_study), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+    assert "seed 0: finished, kept" in caplog.text and "seed 1: resuming" in caplog.text
+    assert {p: p.stat().st_mtime_ns for p in before} == before
+    assert json.loads((resumed / "final_evaluation.json").read_text()) == uninterrupted
+    assert (resumed / "progress.csv").read_text() == rows
+    assert (smoke_study / "study.json").is_file()

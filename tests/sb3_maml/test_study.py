@@ -6,6 +6,8 @@ import csv
 import dataclasses
 import json
 import logging
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,7 @@ import ml10_gym
 from sb3_maml.cli import main
 from sb3_maml.evaluation import AdaptationResult
 from sb3_maml.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.statistics import bootstrap, iqm
 from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs
 from sb3_maml.study import check_seed_run, plan, seed_state
@@ -171,6 +174,33 @@ def test_seed_states_read_from_the_directories_when_a_study_is_continued(fixture
         check_seed_run(fixture_study / "seed-0", dataclasses.replace(config, iterations=3), 0)
     with pytest.raises(ValueError, match="seed: 0 there, 1 asked"):
         check_seed_run(fixture_study / "seed-0", config, 1)
+
+
+def test_training_gain_per_family_comes_from_the_logs_when_a_run_was_interrupted(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"config": CONFIG, "seed": 0}))
+    keys = ["time/iterations", "meta/pre_adapt_success", "meta/post_adapt_success"]
+    keys += ["meta/pre_adapt_success/reach", "meta/post_adapt_success/reach"]
+    keys += ["meta/pre_adapt_return", "meta/post_adapt_return", "meta/pre_adapt_loss", "meta/post_adapt_loss"]
+    with open(run / "progress.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(keys)
+        writer.writerows([[1, 0.1, 0.3, 0.0, 0.5, 10, 12, 0.0, 0.0], [2, 0.2, 0.2, 0.5, 0.5, 11, 15, 0.0, 0.0]])
+    results = make_report(run)
+    assert results["ours"]["gain_points"]["train"] == pytest.approx(100 * ((0.3 + 0.2) / 2 - (0.1 + 0.2) / 2))
+    assert results["ours"]["train_families_gain_points"] == {"reach": pytest.approx(100 * (0.5 - 0.25))}
+    assert "| reach | 50.0 | +25.0 | 3.3 |" in (run / "results.md").read_text()
+    assert (run / "fig1_adaptation_gap.png").stat().st_size > 0 and (run / "fig1_policy_loss.png").is_file()
+
+
+def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixture_study: Path) -> None:
+    into = fixture_study.parent / "elsewhere"
+    argv = ["-m", "sb3_maml.cli", "study", "--aggregate", str(fixture_study), "--into", str(into)]
+    done = subprocess.run([sys.executable, *argv, "--bootstrap-reps", "100"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
+    assert (into / "study.md").is_file() and not (fixture_study / "study.md").exists()
 
 
 # --smoke end to end -------------------------------------------------------------------------------------

@@ -132,25 +132,23 @@ def _check_seeds(seeds: Sequence[int]) -> list[int]:
     return seeds
 
 
-def record_study(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> list[int]:
-    """Write (or extend) ``study_config.json``; return every seed of the study, the earlier ones first.
+def study_seeds(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> list[int]:
+    """Every seed of the study in ``out``: those of its ``study_config.json`` first, then the new ones.
 
     :raises ValueError: if the study was started with another configuration.
     """
     path = out / STUDY_CONFIG
-    known: list[int] = []
-    if path.is_file():
-        data = json.loads(path.read_text())
-        differences = _differences(data["config"], dataclasses.asdict(config))
-        if differences:
-            raise ValueError(
-                f"the study in {out} was started with another configuration ({'; '.join(differences)}); "
-                f"continue it with `ml10-maml study --resume {out}` or use another --out"
-            )
-        known = [int(s) for s in data["seeds"]]
-    every = [*known, *(s for s in seeds if s not in known)]
-    write_json_atomic(path, {"config": dataclasses.asdict(config), "seeds": every})
-    return every
+    if not path.is_file():
+        return list(seeds)
+    data = json.loads(path.read_text())
+    differences = _differences(data["config"], dataclasses.asdict(config))
+    if differences:
+        raise ValueError(
+            f"the study in {out} was started with another configuration ({'; '.join(differences)}); "
+            f"continue it with `ml10-maml study --resume {out}` or use another --out"
+        )
+    known = [int(s) for s in data["seeds"]]
+    return [*known, *(s for s in seeds if s not in known)]
 
 
 def load_study(out: Path) -> tuple[ExperimentConfig, list[int]]:
@@ -183,9 +181,9 @@ def run_study(
     :returns: the aggregate (``study.json``'s content).
     """
     seeds = _check_seeds(seeds)
-    out.mkdir(parents=True, exist_ok=True)
-    every = record_study(out, seeds, config)
-    jobs = plan(out, every, config)
+    every = study_seeds(out, seeds, config)
+    jobs = plan(out, every, config)  # refuses seed directories of other configurations before anything is written
+    write_json_atomic(out / STUDY_CONFIG, {"config": dataclasses.asdict(config), "seeds": every})
     states = ", ".join(f"{job.seed}: {job.state}" for job in jobs)
     logger.info("study in %s, %d seed(s) (%s)", out, len(jobs), states)
     executor(jobs, config, progress_bar)

@@ -294,7 +294,7 @@ def _cell(estimate: dict[str, float | None], signed: bool = False) -> str:
 
 def study_markdown(study: dict[str, Any]) -> str:
     """``study.md``: the aggregate over seeds, gains beside every success number, the paper's numbers beside."""
-    paper, k_paper = study["paper"], study["inner_steps"]
+    paper = study["paper"]
     seeds = ", ".join(str(run["seed"]) for run in study["runs"])
     iterations = sorted({run["iterations"] for run in study["runs"]})
     boot = study["bootstrap"]
@@ -321,7 +321,7 @@ def study_markdown(study: dict[str, Any]) -> str:
         for who, summary in by_who.items():
             s, g = summary["success_percent"], summary["success_gain_points"]
             for k in summary["steps"]:
-                reference = paper["final_success_percent"][split] if who == "maml" and k == k_paper else None
+                reference = paper["final_success_percent"][split] if who == "maml" and k == 1 else None
                 lines.append(
                     f"| {split} | {WHO[who]} | {k} | {_cell(s['iqm'][k])} | {_cell(g['iqm'][k], True)} | "
                     f"{_cell(s['mean'][k])} | {_cell(g['mean'][k], True)} | {'-' if reference is None else reference} |"
@@ -358,7 +358,7 @@ def study_markdown(study: dict[str, Any]) -> str:
     lines += _plain_findings(study)
     lines += ["", "## Notes", ""]
     lines += [
-        f"- The paper's numbers are its final success after {k_paper} step(s), single numbers without intervals "
+        "- The paper's numbers are its final success after 1 step, single numbers without intervals "
         "(it does not say over how many seeds).",
         *[f"- {note}" for note in paper.get("other_references", [])],
         *[f"- {note}" for note in paper["notes"]],

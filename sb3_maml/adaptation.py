@@ -1,4 +1,4 @@
-"""Functional calls over an SB3 ``ActorCriticPolicy``, and MAML's inner step.
+"""Functional calls over an SB3 ``ActorCriticPolicy``, and MAML's inner step: its loss and its update, once.
 
 Parameters travel as dicts ``{name: tensor}`` keyed by the policy's own parameter names (those of
 ``policy.state_dict()``), so an adapted dict loads straight into a policy. A *batched* dict holds one set
@@ -11,6 +11,12 @@ Only the *actor* parameters are adapted: the policy MLP, the action head and, fo
 ``log_std`` (``MAMLTRPO(adapt_log_std=False)`` keeps it out of the inner step), as in the MAML-TRPO
 implementations of garage and learn2learn.
 The value head never enters the action distribution and is left out.
+
+:func:`inner_loss` and :func:`adapt_parameters` are the one definition of the inner step. Collection
+(:meth:`MAMLTRPO.adapt`), evaluation, Metaworld's adapter and the outer step's Fisher-vector products
+(:mod:`sb3_maml.maml_trpo.fisher`, which differentiates through it with ``torch.func.jvp``/``vjp``) all call them,
+and the logged policy loss is :func:`policy_gradient_loss`. They are written with ``torch.func.grad``, so they
+compose with ``torch.func`` transforms and with ordinary autograd alike.
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Collection, Sequence
-from typing import cast
+from dataclasses import dataclass
+from typing import Protocol, cast
 
 import torch as th
 from stable_baselines3.common.distributions import (
@@ -28,7 +35,7 @@ from stable_baselines3.common.distributions import (
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch import nn
-from torch.func import functional_call, vmap
+from torch.func import functional_call, grad_and_value, vmap
 
 Params = dict[str, th.Tensor]
 
@@ -175,10 +182,27 @@ def log_prob(dist: Distribution, actions: th.Tensor) -> th.Tensor:
 
 
 def gaussian_log_prob(mean: th.Tensor, log_std: th.Tensor, actions: th.Tensor) -> th.Tensor:
-    """Diagonal-Gaussian log-density summed over the last dimension, as SB3's, written out (also for
-    ``torch.func`` transforms, which SB3's distribution objects do not support)."""
-    std = log_std.exp()
-    return (-((actions - mean) ** 2) / (2 * std**2) - th.log(std) - LOG_SQRT_2PI).sum(dim=-1)
+    """Diagonal-Gaussian log-density summed over the last dimension, written out (``torch.func`` transforms do
+    not take SB3's distribution objects) op for op as torch's ``Normal.log_prob`` on SB3's broadcast standard
+    deviation, so it equals SB3's log-probabilities and their gradients bitwise."""
+    std = th.ones_like(mean) * log_std.exp()
+    return (-((actions - mean) ** 2) / (2 * std**2) - std.log() - LOG_SQRT_2PI).sum(dim=-1)
+
+
+def categorical_log_prob(logits: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """Categorical log-probability of integer ``actions`` (any trailing singleton dimension is dropped)."""
+    index = actions.long().reshape(logits.shape[:-1]).unsqueeze(-1)
+    normalised = logits - logits.logsumexp(dim=-1, keepdim=True)  # as torch's Categorical, so it equals SB3's
+    return normalised.gather(-1, index).squeeze(-1)
+
+
+def actions_log_prob(
+    policy: ActorCriticPolicy, batched_params: Params, outputs: th.Tensor, actions: th.Tensor
+) -> th.Tensor:
+    """Log-probabilities (T, N) of ``actions`` under the distribution of :func:`actor_outputs`' ``outputs``."""
+    if isinstance(policy.action_dist, DiagGaussianDistribution):
+        return gaussian_log_prob(outputs, batched_params["log_std"].unsqueeze(-2), actions)
+    return categorical_log_prob(outputs, actions)
 
 
 def kl_per_sample(p: Distribution, q: Distribution) -> th.Tensor:
@@ -192,6 +216,62 @@ def policy_gradient_loss(log_prob: th.Tensor, advantages: th.Tensor) -> th.Tenso
     return -(log_prob * advantages).mean(dim=-1)
 
 
+def inner_loss(
+    policy: ActorCriticPolicy, batched_params: Params, obs: th.Tensor, actions: th.Tensor, advantages: th.Tensor
+) -> th.Tensor:
+    """MAML's inner loss of each task (T,): the REINFORCE loss of its parameters on its own data."""
+    outputs = actor_outputs(policy, batched_params, obs)
+    return policy_gradient_loss(actions_log_prob(policy, batched_params, outputs, actions), advantages)
+
+
+class StepData(Protocol):
+    """The data of one inner step, task-major: (T, N, ...) observations and actions, (T, N) advantages
+    (constants). :class:`sb3_maml.advantages.PhaseBatch` is one."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    advantages: th.Tensor
+
+
+def adapt_parameters(
+    policy: ActorCriticPolicy,
+    batched_params: Params,
+    steps: Sequence[StepData],
+    inner_lr: float,
+    second_order: bool = True,
+    adapt: Collection[str] | None = None,
+) -> tuple[Params, list[th.Tensor]]:
+    """One vanilla policy-gradient step per task and entry of ``steps``, all tasks at once:
+    ``theta' = theta - inner_lr * grad inner_loss(theta)``.
+
+    A pure function of ``batched_params``: differentiable through the gradient too when ``second_order`` (MAML),
+    or with the gradient held constant (first-order MAML, whose Jacobian is the identity), under ``torch.func``
+    transforms and ordinary autograd alike. Each task's loss depends only on its own slice, so the gradient of
+    their sum gives every task's gradient in one pass.
+
+    :param batched_params: (T, ...) parameters, one set per task.
+    :param steps: the data of each step, collected with the parameters that step starts from.
+    :param adapt: names of the parameters to step; the others pass through unchanged (default: all).
+    :return: the adapted (T, ...) parameters and each step's per-task losses before it (T,).
+    """
+
+    def total_loss(params: Params, data: StepData) -> tuple[th.Tensor, th.Tensor]:
+        losses = inner_loss(policy, params, data.observations, data.actions, data.advantages)
+        return losses.sum(), losses
+
+    params, losses = dict(batched_params), []
+    for data in steps:
+        gradients, (_, step_losses) = grad_and_value(total_loss, has_aux=True)(params, data)
+        params = {
+            name: p
+            if adapt is not None and name not in adapt
+            else p - inner_lr * (gradients[name] if second_order else gradients[name].detach())
+            for name, p in params.items()
+        }
+        losses.append(step_losses.detach())
+    return params, losses
+
+
 def inner_step(
     policy: ActorCriticPolicy,
     batched_params: Params,
@@ -202,40 +282,25 @@ def inner_step(
     second_order: bool = True,
     adapt: Collection[str] | None = None,
 ) -> tuple[Params, th.Tensor]:
-    """One vanilla policy-gradient step per task, all tasks at once.
+    """One inner step on one batch of data: :func:`adapt_parameters` with a single step.
 
-    If ``batched_params`` carry a graph (they require grad), the adapted parameters are differentiable with
-    respect to them: through the gradient too when ``second_order`` (MAML), or with the gradient held
-    constant (first-order MAML, whose Jacobian is the identity). Otherwise the result is a plain tensor.
-
-    :param batched_params: (T, ...) parameters, one set per task.
-    :param obs: (T, N, *obs_shape) observations collected with these parameters.
+    :param obs: (T, N, *obs_shape) observations collected with ``batched_params``.
     :param actions: (T, N, ...) actions taken.
     :param advantages: (T, N) advantages (constants).
-    :param inner_lr: the step size ``alpha``.
-    :param second_order: differentiate through the gradient (MAML) or not (first-order MAML).
-    :param adapt: names of the parameters to step; the others pass through unchanged (default: all).
     :return: the adapted (T, ...) parameters and the per-task losses before the step (T,).
     """
-    track = any(p.requires_grad for p in batched_params.values())
-    with th.enable_grad():
-        leaves = {name: p if p.requires_grad else p.detach().requires_grad_(True) for name, p in batched_params.items()}
-        dist = distribution(policy, leaves, obs)
-        losses = policy_gradient_loss(log_prob(dist, actions), advantages)
-        # Each task's loss depends only on its own slice, so one backward pass gives every task's gradient.
-        grads = th.autograd.grad(
-            losses.sum(),
-            list(leaves.values()),
-            create_graph=track and second_order,
-            retain_graph=track,
-            allow_unused=True,
-        )
-    adapted = {}
-    for (name, p), g in zip(leaves.items(), grads, strict=True):
-        frozen = adapt is not None and name not in adapt
-        new = p if frozen else p - inner_lr * (th.zeros_like(p) if g is None else g)
-        adapted[name] = new if track else new.detach()
-    return adapted, losses.detach()
+    data = InnerData(obs, actions, advantages)
+    adapted, losses = adapt_parameters(policy, batched_params, [data], inner_lr, second_order, adapt)
+    return adapted, losses[0]
+
+
+@dataclass
+class InnerData:
+    """A :class:`StepData` of plain tensors."""
+
+    observations: th.Tensor
+    actions: th.Tensor
+    advantages: th.Tensor
 
 
 def adapted_policy(policy: ActorCriticPolicy, params: Params) -> ActorCriticPolicy:

@@ -14,6 +14,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.utils import safe_mean
 
+from sb3_maml.adaptation import policy_gradient_loss
 from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline
 from sb3_maml.sampling.base import Rollouts
 
@@ -34,7 +35,7 @@ class PhaseBatch:
     @property
     def policy_loss(self) -> th.Tensor:
         """Per-task REINFORCE loss of the collecting parameters on this data (T,): the paper's policy loss."""
-        return -(self.log_probs * self.advantages).mean(dim=-1)
+        return policy_gradient_loss(self.log_probs, self.advantages)
 
 
 def make_phase_batch(

@@ -19,40 +19,21 @@ the plain double-backward version it is tested against.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import torch as th
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
-from torch.func import functional_call, grad, jvp, vjp, vmap
+from torch.func import jvp, vjp
 
 from sb3_maml import adaptation
-from sb3_maml.adaptation import Params
 from sb3_maml.maml_trpo.trust_region import unflatten
-
-gaussian_log_prob = adaptation.gaussian_log_prob
-
-
-def categorical_log_prob(logits: th.Tensor, actions: th.Tensor) -> th.Tensor:
-    """Categorical log-probability of integer ``actions`` (any trailing singleton dimension is dropped)."""
-    index = actions.long().reshape(logits.shape[:-1]).unsqueeze(-1)
-    return th.log_softmax(logits, dim=-1).gather(-1, index).squeeze(-1)
-
-
-@dataclass
-class InnerData:
-    """One inner step's data for every task: (T, N, ...) tensors."""
-
-    observations: th.Tensor
-    actions: th.Tensor
-    advantages: th.Tensor
 
 
 class AdaptedOutputs:
     """``theta`` (flat) -> (action-head outputs of the adapted policies on ``post_obs``, adapted ``log_std``).
 
-    A pure function of ``theta`` written with ``torch.func`` (``vmap`` over tasks of ``grad`` of each task's
-    inner loss), so that ``jvp`` and ``vjp`` compose with it.
+    A pure function of ``theta`` (the inner steps are :func:`sb3_maml.adaptation.adapt_parameters`, the same
+    function collection adapts with), so that ``jvp`` and ``vjp`` compose with it.
     """
 
     def __init__(
@@ -61,7 +42,7 @@ class AdaptedOutputs:
         names: Sequence[str],
         like: Sequence[th.Tensor],
         adapted_names: Sequence[str],
-        inner: Sequence[InnerData],
+        inner: Sequence[adaptation.StepData],
         post_observations: th.Tensor,
         inner_lr: float,
         second_order: bool,
@@ -71,34 +52,19 @@ class AdaptedOutputs:
         self.inner, self.post_observations = list(inner), post_observations
         self.inner_lr, self.second_order = inner_lr, second_order
         self.gaussian = isinstance(policy.action_dist, DiagGaussianDistribution)
-        self.module = adaptation._ActorOutput(policy)
-
-    def _outputs(self, params: Params, obs: th.Tensor) -> th.Tensor:
-        prefixed = {f"policy.{k}": v for k, v in params.items() if k != "log_std"}
-        return functional_call(self.module, prefixed, (obs,), strict=False)
-
-    def _task_loss(self, params: Params, obs: th.Tensor, actions: th.Tensor, advantages: th.Tensor) -> th.Tensor:
-        outputs = self._outputs(params, obs)
-        if self.gaussian:
-            log_prob = gaussian_log_prob(outputs, params["log_std"], actions)
-        else:
-            log_prob = categorical_log_prob(outputs, actions)
-        return -(log_prob * advantages).mean()
 
     def __call__(self, theta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         params = dict(zip(self.names, unflatten(theta, self.like), strict=True))
         n_tasks = self.post_observations.shape[0]
-        batched = adaptation.batch_parameters(params, n_tasks)
-        task_gradient = vmap(grad(self._task_loss))
-        for data in self.inner:
-            gradients = task_gradient(batched, data.observations, data.actions, data.advantages)
-            batched = {
-                k: p - self.inner_lr * (gradients[k] if self.second_order else gradients[k].detach())
-                if k in self.adapted_names
-                else p
-                for k, p in batched.items()
-            }
-        outputs = vmap(self._outputs)(batched, self.post_observations)
+        batched, _ = adaptation.adapt_parameters(
+            self.policy,
+            adaptation.batch_parameters(params, n_tasks),
+            self.inner,
+            self.inner_lr,
+            self.second_order,
+            self.adapted_names,
+        )
+        outputs = adaptation.actor_outputs(self.policy, batched, self.post_observations)
         log_std = batched["log_std"] if self.gaussian else th.zeros(n_tasks, 0, device=theta.device)
         return outputs, log_std
 

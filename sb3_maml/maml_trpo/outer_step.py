@@ -60,7 +60,7 @@ def trpo_outer_step(
         actor_names,
         actor_params,
         adapted_names,
-        [fisher.InnerData(p.observations, p.actions, p.advantages) for p in phases[:-1]],
+        phases[:-1],
         post.observations,
         inner_lr,
         second_order,

@@ -25,13 +25,13 @@ def setup_problem(space: gym.Space, n_inner: int, seed: int = 0):  # type: ignor
     like = [dict(policy.named_parameters())[n] for n in names]
     gen = th.Generator().manual_seed(seed)
 
-    def data() -> fisher.InnerData:
+    def data() -> adaptation.InnerData:
         obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
         if isinstance(space, gym.spaces.Discrete):
             actions = th.randint(0, int(space.n), (3, 6), generator=gen).to(th.float64)
         else:
             actions = th.randn(3, 6, 2, generator=gen, dtype=th.float64)
-        return fisher.InnerData(obs, actions, th.randn(3, 6, generator=gen, dtype=th.float64))
+        return adaptation.InnerData(obs, actions, th.randn(3, 6, generator=gen, dtype=th.float64))
 
     inner = [data() for _ in range(n_inner)]
     post_obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
@@ -79,5 +79,5 @@ def test_log_probs_match_sb3() -> None:
     policy, names, like, inner, _, _ = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1)
     params = adaptation.batch_parameters(dict(zip(names, like, strict=True)), 3)
     dist = adaptation.distribution(policy, params, inner[0].observations)
-    ours = fisher.gaussian_log_prob(dist.distribution.mean, params["log_std"].unsqueeze(1), inner[0].actions)
+    ours = adaptation.gaussian_log_prob(dist.distribution.mean, params["log_std"].unsqueeze(1), inner[0].actions)
     th.testing.assert_close(ours, adaptation.log_prob(dist, inner[0].actions))

@@ -267,7 +267,7 @@ def test_save_load_round_trip(tmp_path: Path) -> None:
     np.testing.assert_array_equal(
         model.predict(probe, deterministic=True)[0], loaded.predict(probe, deterministic=True)[0]
     )
-    assert (loaded.meta_batch_size, loaded.n_steps, loaded.env.num_envs) == (4, 20, 4)
+    assert (loaded.meta_batch_size, loaded.n_steps, loaded.env.num_envs) == (4, 20, 1)
     loaded.learn(loaded.steps_per_iteration, reset_num_timesteps=False)
     assert loaded.num_timesteps == 2 * model.steps_per_iteration
     without_env = MAMLTRPO.load(tmp_path / "maml.zip")
@@ -282,7 +282,7 @@ def test_load_by_registered_id(tmp_path: Path) -> None:
     )
     model.save(tmp_path / "m.zip")
     loaded = MAMLTRPO.load(tmp_path / "m.zip", env="ML10-reach-v0")
-    assert loaded.env.num_envs == 2
+    assert loaded.env.num_envs == 1 and loaded.env.envs[0].unwrapped.families == ("reach",)
 
 
 def test_adapt_public_api_returns_policies_one_can_predict_with() -> None:
@@ -329,7 +329,7 @@ def test_tiny_budget_on_real_ml10_updates_the_policy_and_first_order_differs_fro
         header, row = (logs / "progress.csv").read_text().splitlines()[:2]
         values = dict(zip(header.split(","), row.split(","), strict=True))
         families = [k.split("/")[-1] for k in values if k.startswith("meta/post_adapt_success/")]
-        sampled = {task.family for task in model.env.get_attr("_task")}
+        sampled = {env.unwrapped.get_task().family for env in model.sampler.envs}  # type: ignore[attr-defined]
         assert sorted(families) == sorted(sampled) and len(families) == 2
         assert np.isfinite(float(values["meta/post_adapt_return"]))
         # An outer step was accepted within the trust region, and it moved every actor parameter.

@@ -1,9 +1,17 @@
 """Refactors and speed work change no result: short training runs end with exactly the parameters they ended with
-before (pinned as digests of the final ``state_dict``, computed on the code before the refactor of issue 10 and
-the speed work of issue 11).
+before (pinned as digests of the final ``state_dict``).
 
-A change that alters the algorithm on purpose updates these digests in its own commit, saying why. The digests
-hold for this project's machines (CPU torch 2.13, one thread); another BLAS may round differently.
+A change that alters the numbers on purpose updates these digests in its own commit, saying why. History:
+
+- pinned on the code before issues 10 and 11 (main at f7df6f7);
+- re-pinned when the inner step got one definition (``adaptation.adapt_parameters``): before it, the outer step
+  recomputed the adapted ``log_std`` with a differently rounded Gaussian log-density than collection used, so the
+  two disagreed in the last bits. Now both compute SB3's rounding exactly. The outer step amplifies last-bit
+  differences (CG on a Fisher matrix damped by 1e-5, then the line search): on the old code, changing
+  ``inner_lr`` by one part in 10^7 moves the first iteration's KL from 0.001818 to 0.001824 and its surrogate
+  gain by 3%; the refactor moved them as much (0.001850).
+
+The digests hold for this project's machines (CPU torch 2.13, one thread); another BLAS may round differently.
 """
 
 from __future__ import annotations
@@ -37,11 +45,11 @@ POINT_NAV = {
 @pytest.mark.parametrize(
     ("options", "expected"),
     [
-        ({"n_workers": 1}, "aa115cc93c2c61b3"),
-        ({"n_workers": 2}, "aa115cc93c2c61b3"),
-        ({"n_workers": 1, "baseline": "linear"}, "8e4ba8a400ab6b57"),
-        ({"n_workers": 1, "first_order": True}, "b77ed661531e7483"),
-        ({"n_workers": 1, "num_inner_steps": 2}, "ed4ca89c12f0589f"),
+        ({"n_workers": 1}, "d991d583ebc5a616"),
+        ({"n_workers": 2}, "d991d583ebc5a616"),
+        ({"n_workers": 1, "baseline": "linear"}, "f2e3ce968565ae14"),
+        ({"n_workers": 1, "first_order": True}, "614ac0a70a65eecc"),
+        ({"n_workers": 1, "num_inner_steps": 2}, "6e80192ca5856712"),
     ],
     ids=["second order", "two workers", "linear baseline", "first order", "two inner steps"],
 )
@@ -59,4 +67,4 @@ def test_two_ml10_iterations_end_with_the_pinned_parameters() -> None:
         "MlpPolicy", "ML10-train-v0", seed=1, meta_batch_size=2, episodes_per_task=1, n_steps=40, n_workers=1
     )
     model.learn(2 * model.steps_per_iteration)
-    assert digest(model) == "dca48777fb27f83e"
+    assert digest(model) == "7c129858215ba54e"

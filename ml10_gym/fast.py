@@ -22,7 +22,9 @@ their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
@@ -82,6 +84,101 @@ def quat_from_matrix(xmat: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
 
 
+_NOT_RESET_STATE = frozenset(
+    {"model", "data", "mujoco_renderer", "_reset_snapshot", "_reset_recording", "_model_set_for_task"}
+)
+"""Attributes a snapshot never copies: MuJoCo's structures (restored through their state) and its own."""
+
+
+def _is_view(value: Any) -> bool:
+    return isinstance(value, np.ndarray) and value.base is not None and not value.flags.owndata
+
+
+def _plain_fields(env: Any) -> dict[str, Any]:
+    """A deep copy of the env's Python-side attributes, to tell which of them a reset changes in place."""
+    return {k: copy.deepcopy(v) for k, v in env.__dict__.items() if k not in _NOT_RESET_STATE and not _is_view(v)}
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+        )
+    if isinstance(a, np.random.Generator) and isinstance(b, np.random.Generator):
+        return bool(a.bit_generator.state == b.bit_generator.state)
+    try:
+        return bool(a == b) and type(a) is type(b)
+    except Exception:  # objects without a plain equality: count them as changed
+        return False
+
+
+@dataclass
+class ResetSnapshot:
+    """What a reset of one task leaves behind, restored instead of simulating the reset again.
+
+    With its random vector frozen, a Metaworld reset is a pure function of the task: ``mj_resetData`` erases
+    every earlier episode, then ``reset_model`` settles the hand through 50 simulated steps and places the
+    objects. Restoring means: ``mj_resetData``, MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
+    time, qpos, qvel, act, the solver's warm start, ctrl, applied forces, mocap, ...; what ``mj_step``'s
+    result depends on), one ``mj_forward`` for the positions derived from it (it also rewrites the warm
+    start, so the state is set again after it; solver outputs such as ``efc_force`` may then differ in the
+    last bits from the stock reset's until the first step recomputes them), then the Python-side
+    attributes the reset wrote (found by recording ``__setattr__`` during it, and by comparing the others
+    before and after it). Arrays that are views into MuJoCo's data (``get_body_com`` returns such views)
+    are restored as the same views, so they keep following the simulation as the stock ones do.
+
+    :param state: ``mj_getState(..., mjSTATE_INTEGRATION)`` after the reset.
+    :param warnings: MuJoCo's warning counters after the reset (``mj_resetData`` clears them).
+    :param fields: the Python-side attributes the reset wrote, as they were after it.
+    :param obs: the observation the reset returned.
+    :param info: the info the reset returned.
+    """
+
+    state: npt.NDArray[np.float64]
+    warnings: npt.NDArray[np.int32]
+    fields: dict[str, Any]
+    obs: npt.NDArray[np.float64]
+    info: dict[str, Any]
+
+    @classmethod
+    def take(
+        cls, env: Any, written: set[str], fields_before: dict[str, Any], obs: Any, info: dict[str, Any]
+    ) -> ResetSnapshot:
+        """Snapshot ``env`` right after a simulated reset that wrote the attributes ``written``."""
+        import mujoco  # type: ignore[import-untyped]
+
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(env.model, spec))
+        mujoco.mj_getState(env.model, env.data, state, spec)
+        changed = {k for k, v in env.__dict__.items() if k in fields_before and not _same(v, fields_before[k])}
+        new = {k for k in env.__dict__ if k not in fields_before}
+        names = (written | changed | new) - _NOT_RESET_STATE
+        fields = {k: env.__dict__[k] if _is_view(env.__dict__[k]) else copy.deepcopy(env.__dict__[k]) for k in names}
+        return cls(state, env.data.warning.number.copy(), fields, np.array(obs, copy=True), copy.deepcopy(info))
+
+    def restore(self, env: Any) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
+        """Put ``env`` in the snapshot's post-reset state; returns the reset's ``(obs, info)``."""
+        import mujoco
+
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        mujoco.mj_resetData(env.model, env.data)
+        mujoco.mj_setState(env.model, env.data, self.state, spec)
+        mujoco.mj_forward(env.model, env.data)  # positions and the like, for whoever reads them before a step
+        mujoco.mj_setState(env.model, env.data, self.state, spec)  # mj_forward rewrote the solver's warm start
+        env.data.warning.number[:] = self.warnings
+        for name, value in self.fields.items():
+            if isinstance(value, np.ndarray) and not _is_view(value):
+                value = value.copy()
+            elif not isinstance(value, (int, float, bool, str, bytes, type(None), np.ndarray)):
+                value = copy.deepcopy(value)
+            object.__setattr__(env, name, value)
+        return self.obs.copy(), copy.deepcopy(self.info)
+
+
 class FastSawyerMixin:
     """Overrides of a Metaworld ``SawyerXYZEnv``'s slow helpers; see the module docstring."""
 
@@ -89,6 +186,13 @@ class FastSawyerMixin:
     _obs_obj_max_len: int
     _quaternion_source: tuple[str, str] | None = None
     _pad_ids: tuple[int, int] | None = None
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # Metaworld sets it to the class name and its evaluator maps it back through the stock classes' names.
+        self.task_name = _stock_class_of(type(self)).__name__
+
+    task_name: str
 
     def touching_object(self, object_geom_id: int) -> bool:
         if self._pad_ids is None:
@@ -105,25 +209,64 @@ class FastSawyerMixin:
     def set_task(self, task: Any) -> None:
         super().set_task(task)  # type: ignore[misc]
         self._model_set_for_task = False
+        self._reset_snapshot = None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        recording = self.__dict__.get("_reset_recording")
+        if recording is not None:
+            recording.add(name)
+        object.__setattr__(self, name, value)
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        """Stock Metaworld runs ``reset_model()`` twice: once, then ``mj_resetData`` and again. The first run
+        """The stock reset, computed once per task and then restored; see :class:`ResetSnapshot`.
+
+        Stock Metaworld runs ``reset_model()`` twice: once, then ``mj_resetData`` and again. The first run
         matters only through the model fields it sets for the task (some envs move bodies there), so it is
-        skipped once those are in place, that is from the second reset of a task on."""
+        skipped from the second reset of a task on. The state a reset leaves is a function of the task alone
+        while the task's random vector is frozen (as ``set_task`` leaves it), so from the second reset of a
+        task on it is restored instead of simulated again. As the stock ``reset``, this one ignores ``seed``
+        (seed with ``env.seed(s)``).
+        """
+        snapshot = self._reset_snapshot
+        if snapshot is not None and self._reset_is_cacheable():
+            return snapshot.restore(self)
+        fields_before = _plain_fields(self)
+        self._reset_recording = set()
+        try:
+            obs, info = self._simulated_reset(seed=seed, options=options)
+            written = self._reset_recording
+        finally:
+            self._reset_recording = None
+        if self._reset_is_cacheable():
+            snapshot = ResetSnapshot.take(self, written, fields_before, obs, info)
+            # A reset that drew random numbers is not a function of the task alone: never restore it.
+            self._reset_snapshot = None if snapshot.fields.keys() & {"_np_random", "np_random"} else snapshot
+        return obs, info
+
+    def _simulated_reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         if not self._model_set_for_task:
             self._model_set_for_task = True
             return super().reset(seed=seed, options=options)  # type: ignore[misc]
         from gymnasium.envs.mujoco import MujocoEnv
 
         self.curr_path_length = 0
-        obs, info = MujocoEnv.reset(self, seed=seed, options=options)  # type: ignore[arg-type]
+        obs, info = MujocoEnv.reset(self)  # type: ignore[arg-type]  # no seed: the stock reset ignores it
         self._prev_obs = obs[:18].copy()
         obs[18:36] = self._prev_obs
         return obs.astype(np.float64), info
 
+    def _reset_is_cacheable(self) -> bool:
+        # A thawed random vector draws a new state at each reset; "human" rendering draws at each reset.
+        return bool(self._freeze_rand_vec) and getattr(self, "render_mode", None) != "human"
+
     curr_path_length: int
     _prev_obs: npt.NDArray[np.float64]
+    _freeze_rand_vec: bool
     _model_set_for_task = False
+    _reset_snapshot: ResetSnapshot | None = None
+    _reset_recording: set[str] | None = None
 
     def _get_quat_objects(self) -> npt.NDArray[Any]:
         if self._quaternion_source is None:
@@ -160,6 +303,17 @@ def fast_env_class(family: str) -> type:
     cls.__qualname__ = name
     globals()[name] = cls  # so that pickle (and Metaworld's EzPickle) can find the class
     return cls
+
+
+def _stock_class_of(cls: type) -> type:
+    """The Metaworld class a fast subclass (or a subclass of one) derives from."""
+    for base in cls.__mro__:
+        if base is not FastSawyerMixin and not issubclass(base, FastSawyerMixin):
+            from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
+            if issubclass(base, SawyerXYZEnv):
+                return base
+    raise TypeError(f"{cls.__name__} does not derive from a Metaworld env class")
 
 
 def stock_env_class(family: str) -> type:

@@ -13,6 +13,26 @@ from scipy.spatial.transform import Rotation
 import ml10_gym
 from ml10_gym.fast import fast_env_class, quat_from_matrix, stock_env_class
 
+# When trajectory() resets, switches tasks or reseeds: every reset after the first of a task is restored from
+# the fast class's snapshot, so these cover a restored reset after an episode, after a task change, after a
+# set_task in the middle of an episode, after reseeding, and after setting the same task again.
+RESETS = (100, 150, 250, 300, 350, 400, 450)
+TASK_CHANGES = {150: 8, 200: 9, 350: 7, 450: 7}  # step -> task index; 200 is mid-episode (no reset there)
+RESEEDS = {300: 5}
+
+
+def python_fields(env: object) -> dict:
+    """The env's Python-side attributes that a user or a step could read, in comparable form."""
+    out = {}
+    for key, value in vars(env).items():
+        if key in ("model", "data", "mujoco_renderer") or key.startswith(("_reset_", "_model_set_", "_pad_ids")):
+            continue
+        if isinstance(value, (np.ndarray, int, float, bool, str, type(None), tuple, list)):
+            out[key] = value
+        elif isinstance(value, np.random.Generator):
+            out[key] = str(value.bit_generator.state)
+    return out
+
 
 def trajectory(env_cls: type, family: str, policy: str, steps: int = 500) -> list:
     env = env_cls()
@@ -22,11 +42,14 @@ def trajectory(env_cls: type, family: str, policy: str, steps: int = 500) -> lis
     out = [obs]
     rng = np.random.default_rng(11)
     for i in range(steps):
-        if i in (150, 300, 450):  # resets to another task, then twice to the same one
-            if i == 150:
-                env.set_task(ml10_gym.get_task(family, 8).to_metaworld())
+        if i in TASK_CHANGES:
+            env.set_task(ml10_gym.get_task(family, TASK_CHANGES[i]).to_metaworld())
+        if i in RESEEDS:
+            env.seed(RESEEDS[i])
+        if i in RESETS:
             obs, _ = env.reset()
             out.append(obs)
+            out.append(python_fields(env))
         if policy == "random":
             action = rng.uniform(-1, 1, 4).astype(np.float32)
         else:
@@ -47,13 +70,18 @@ def scripted_action_for(env: object, family: str, obs: np.ndarray) -> np.ndarray
 
 @pytest.mark.parametrize("policy", ["random", "scripted"])
 @pytest.mark.parametrize("family", ml10_gym.ALL_TASKS)
-def test_identical_to_stock_metaworld(family: str, policy: str) -> None:
+def test_fast_env_is_identical_to_stock_when_resets_are_restored_across_tasks(family: str, policy: str) -> None:
     stock = trajectory(stock_env_class(family), family, policy)
     fast = trajectory(fast_env_class(family), family, policy)
     np.testing.assert_array_equal(fast[0], stock[0])
     for i, (ours, theirs) in enumerate(zip(fast[1:], stock[1:], strict=True)):
         if isinstance(ours, np.ndarray):  # the observation of a reset
             np.testing.assert_array_equal(ours, theirs, err_msg=f"reset observation at {i}")
+            continue
+        if isinstance(ours, dict):  # the env's Python-side state after a reset
+            assert ours.keys() == theirs.keys(), f"attributes after the reset at {i}"
+            for key in ours:
+                np.testing.assert_equal(ours[key], theirs[key], err_msg=f"attribute {key!r} after the reset at {i}")
             continue
         np.testing.assert_array_equal(ours[0], theirs[0], err_msg=f"observation at step {i}")
         assert ours[1:4] == theirs[1:4], f"reward/terminated/truncated at step {i}"
@@ -101,3 +129,24 @@ def test_the_flag_selects_stock_classes() -> None:
     assert type(stock.unwrapped._active) is stock_env_class("sweep-into")
     action = np.full(4, 0.3, dtype=np.float32)
     np.testing.assert_array_equal(fast.step(action)[0], stock.step(action)[0])
+
+
+def test_resets_after_the_first_of_a_task_are_restored_when_the_task_stays() -> None:
+    calls = []
+
+    class Counting(fast_env_class("door-open")):  # type: ignore[misc, valid-type]
+        def reset_model(self) -> np.ndarray:
+            calls.append(1)
+            return super().reset_model()
+
+    env = Counting()
+    env.set_task(ml10_gym.get_task("door-open", 0).to_metaworld())
+    first, _ = env.reset()
+    assert len(calls) == 2  # the stock reset: reset_model, mj_resetData, reset_model
+    env.step(np.ones(4, dtype=np.float32))
+    again, _ = env.reset()
+    assert len(calls) == 2 and env.curr_path_length == 0  # restored, not simulated
+    np.testing.assert_array_equal(again, first)
+    env.set_task(ml10_gym.get_task("door-open", 1).to_metaworld())
+    env.reset()
+    assert len(calls) == 4  # a new task is simulated again

@@ -9,13 +9,14 @@
 
 Ids: ``ML10-<family>-v0`` for each of the 15 families, ``ML10-train-v0`` (the 10 training families) and
 ``ML10-test-v0`` (the 5 held-out ones). Episodes last 150 steps (the paper's length) unless
-``gym.make(..., max_episode_steps=N)`` asks for 1 to 500. The meta-env protocol is in
-:mod:`ml10_gym.protocol`.
+``gym.make(..., max_episode_steps=N)`` asks for 1 to 500; ``gym.make(..., reward_function_version="v1")``
+selects Metaworld's older reward functions (``"v2"``, the default, is recorded in ``env.spec.kwargs``).
+The meta-env protocol is in :mod:`ml10_gym.protocol`.
 """
 
 from gymnasium.envs.registration import WrapperSpec, register
 
-from ml10_gym.env import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, ML10MetaEnv
+from ml10_gym.env import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, REWARD_FUNCTION_VERSIONS, ML10MetaEnv
 from ml10_gym.protocol import META_ENV_METHODS, MetaEnv, check_meta_env, missing_meta_env_methods
 from ml10_gym.tasks import (
     ALL_TASKS,
@@ -35,6 +36,7 @@ __all__ = [
     "DEFAULT_EPISODE_STEPS",
     "MAX_EPISODE_STEPS",
     "META_ENV_METHODS",
+    "REWARD_FUNCTION_VERSIONS",
     "TEST_TASKS",
     "TRAIN_TASKS",
     "ML10MetaEnv",
@@ -65,7 +67,7 @@ def env_ids() -> list[str]:
 register(
     id="ML10-reach-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "reach"},
+    kwargs={"families": "reach", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -73,7 +75,7 @@ register(
 register(
     id="ML10-push-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "push"},
+    kwargs={"families": "push", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -81,7 +83,7 @@ register(
 register(
     id="ML10-pick-place-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "pick-place"},
+    kwargs={"families": "pick-place", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -89,7 +91,7 @@ register(
 register(
     id="ML10-door-open-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "door-open"},
+    kwargs={"families": "door-open", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -97,7 +99,7 @@ register(
 register(
     id="ML10-drawer-close-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "drawer-close"},
+    kwargs={"families": "drawer-close", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -105,7 +107,7 @@ register(
 register(
     id="ML10-button-press-topdown-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "button-press-topdown"},
+    kwargs={"families": "button-press-topdown", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -113,7 +115,7 @@ register(
 register(
     id="ML10-peg-insert-side-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "peg-insert-side"},
+    kwargs={"families": "peg-insert-side", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -121,7 +123,7 @@ register(
 register(
     id="ML10-window-open-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "window-open"},
+    kwargs={"families": "window-open", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -129,7 +131,7 @@ register(
 register(
     id="ML10-sweep-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "sweep"},
+    kwargs={"families": "sweep", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -137,7 +139,7 @@ register(
 register(
     id="ML10-basketball-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "basketball"},
+    kwargs={"families": "basketball", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -147,7 +149,7 @@ register(
 register(
     id="ML10-drawer-open-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "drawer-open"},
+    kwargs={"families": "drawer-open", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -155,7 +157,7 @@ register(
 register(
     id="ML10-door-close-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "door-close"},
+    kwargs={"families": "door-close", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -163,7 +165,7 @@ register(
 register(
     id="ML10-shelf-place-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "shelf-place"},
+    kwargs={"families": "shelf-place", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -171,7 +173,7 @@ register(
 register(
     id="ML10-sweep-into-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "sweep-into"},
+    kwargs={"families": "sweep-into", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -179,7 +181,7 @@ register(
 register(
     id="ML10-lever-pull-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "lever-pull"},
+    kwargs={"families": "lever-pull", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -189,7 +191,7 @@ register(
 register(
     id="ML10-train-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "train"},
+    kwargs={"families": "train", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,
@@ -197,7 +199,7 @@ register(
 register(
     id="ML10-test-v0",
     entry_point=_ENTRY_POINT,
-    kwargs={"families": "test"},
+    kwargs={"families": "test", "reward_function_version": "v2"},
     max_episode_steps=DEFAULT_EPISODE_STEPS,
     additional_wrappers=_EPISODE_SUCCESS,
     disable_env_checker=True,

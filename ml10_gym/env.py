@@ -25,6 +25,9 @@ MAX_EPISODE_STEPS = 500
 DEFAULT_EPISODE_STEPS = 150
 """The paper's episode length, the registered ``max_episode_steps``."""
 
+REWARD_FUNCTION_VERSIONS: tuple[str, ...] = ("v2", "v1")
+"""Metaworld 3.1's reward functions: ``"v2"`` (its default, the one ML10 results are reported with) and ``"v1"``."""
+
 ObsType = npt.NDArray[np.float64]
 ActType = npt.NDArray[np.float32]
 
@@ -76,6 +79,9 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     :param camera_name: a Metaworld camera (e.g. ``"corner"``), or None for the default.
     :param fast: step :mod:`ml10_gym.fast`'s subclasses of the Metaworld envs, which give identical results
         faster; False uses Metaworld's stock classes.
+    :param reward_function_version: Metaworld's reward functions, ``"v2"`` (the default) or ``"v1"``; also in
+        :attr:`reward_function_version`, the ``info`` of every reset, and (through ``gym.make``) ``env.spec.kwargs``.
+    :raises ValueError: for an unknown ``reward_function_version``, ``render_mode`` or a bad ``benchmark_seed``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 80}  # noqa: RUF012
@@ -91,6 +97,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         height: int = 480,
         camera_name: str | None = None,
         fast: bool = True,
+        reward_function_version: str = "v2",
     ) -> None:
         self.families = resolve_families(families)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -98,6 +105,12 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         if isinstance(benchmark_seed, bool) or not isinstance(benchmark_seed, (int, np.integer)) or benchmark_seed < 0:
             raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
         self.benchmark_seed = int(benchmark_seed)
+        if not isinstance(reward_function_version, str) or reward_function_version not in REWARD_FUNCTION_VERSIONS:
+            raise ValueError(
+                f"reward_function_version must be one of {list(REWARD_FUNCTION_VERSIONS)} (Metaworld's reward "
+                f"functions; 'v2' is the default), got {reward_function_version!r}"
+            )
+        self.reward_function_version = reward_function_version
         self.terminate_on_success = bool(terminate_on_success)
         self.fast = bool(fast)
         self.render_mode = render_mode
@@ -158,7 +171,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         obs, _ = env.reset()
         self._last_obs = obs
         self._active, self._episode_task, self._episode_over = env, task, False
-        return obs, {"task_name": task.family}
+        return obs, {"task_name": task.family, "reward_function_version": self.reward_function_version}
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._active is None:
@@ -204,5 +217,8 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     def _metaworld_env(self, family: str) -> Any:
         if family not in self._envs:
             env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
-            self._envs[family] = env_cls(render_mode=self.render_mode, **self._render_kwargs)
+            version = self.reward_function_version
+            self._envs[family] = env_cls(
+                render_mode=self.render_mode, reward_function_version=version, **self._render_kwargs
+            )
         return self._envs[family]

@@ -49,6 +49,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         "finite",
     ),
     "step-before-reset": (lambda tmp: stepped_without_reset(), ResetNeeded, "reset"),
+    "reward-function-version": (
+        lambda tmp: gym.make("ML10-reach-v0", reward_function_version="v3"),
+        ValueError,
+        r"reward_function_version must be one of \['v2', 'v1'\].*got 'v3'",
+    ),
     "foreign-task": (
         lambda tmp: gym.make("ML10-reach-v0").unwrapped.set_task(ml10_gym.get_task("push", 0)),
         ValueError,

@@ -48,3 +48,8 @@ def interleaved(measures: dict[str, Callable[[], float]], repeats: int) -> dict[
 def harmonic_mean(rates: list[float]) -> float:
     """The rate of doing equal work at each of ``rates`` in turn."""
     return len(rates) / sum(1.0 / r for r in rates)
+
+
+def geometric_mean(ratios: list[float]) -> float:
+    """The mean of ratios that treats a gain and the same loss alike."""
+    return float(np.exp(np.mean(np.log(ratios))))

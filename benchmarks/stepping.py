@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 import ml10_gym
-from benchmarks._timing import fast_rate, interleaved, stock_rate
+from benchmarks._timing import fast_rate, geometric_mean, interleaved, stock_rate
 
 
 def gym_make_rate(family: str, steps: int) -> float:
@@ -57,8 +57,8 @@ def main() -> None:
             f"{family:22}{rates['stock']:>9.0f}{rates['fast']:>9.0f}{fast_ratios[-1]:>9.2f}"
             f"{rates['make']:>12.0f}{make_ratios[-1]:>9.2f}"
         )
-    geo = lambda xs: float(np.exp(np.mean(np.log(xs))))  # noqa: E731
-    print(f"{'geometric mean':22}{'':>9}{'':>9}{geo(fast_ratios):>9.2f}{'':>12}{geo(make_ratios):>9.2f}")
+    fast_mean, make_mean = geometric_mean(fast_ratios), geometric_mean(make_ratios)
+    print(f"{'geometric mean':22}{'':>9}{'':>9}{fast_mean:>9.2f}{'':>12}{make_mean:>9.2f}")
 
 
 if __name__ == "__main__":

@@ -181,12 +181,13 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         action = np.asarray(action)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             raise ValueError(f"action must be finite, got {action}")
-        warnings_before = int(self._active.data.warning.number.sum())
+        warnings = self._active.data.warning.number  # MuJoCo's warning counters (a view)
+        warnings_before = int(warnings.sum())
         obs, reward, terminated, truncated, info = self._active.step(action)
         info = dict(info)
-        if int(self._active.data.warning.number.sum()) > warnings_before or not np.all(np.isfinite(obs)):
+        if int(warnings.sum()) > warnings_before or not np.isfinite(obs).all():
             # The simulation went unstable: as Metaworld's own guard intends, keep the last stable observation
             # with no reward, and end the episode (the state cannot be trusted).
             obs, reward, truncated = self._last_obs, 0.0, True

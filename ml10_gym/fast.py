@@ -11,10 +11,14 @@ identical to the stock classes', bit for bit (``tests/ml10_gym/test_fast.py`` ch
 - quaternions use the algorithm of scipy's ``from_matrix`` (Shepperd's method, then division by the norm
   summed left to right), on Python floats, for the proper orthonormal matrices MuJoCo produces; any other
   matrix is handed to scipy itself;
-- the per-step observation is assembled by slicing instead of ``np.split`` and ``np.hstack``;
-- from the second reset of a task on, ``reset`` skips the stock code's first ``reset_model``, whose
-  simulation ``mj_resetData`` erases before the second (it matters only for the model fields it sets when
-  the task changes), which halves the cost of those resets.
+- the per-step observation is assembled by slicing into one array instead of ``np.split`` and ``np.hstack``,
+  and ``step`` runs the stock step's helpers (action to mocap, ``do_simulation``, sites, clipping) inline,
+  with MuJoCo's name lookups cached as ids;
+- the first reset of a task runs the stock reset; every later reset of the task restores the state that
+  reset left (:class:`ResetSnapshot`: MuJoCo's integration state and the Python attributes the reset
+  wrote) instead of settling the hand through 50 simulated steps again: about 0.1 ms instead of 5-10 ms.
+  A reset is a function of the task while its random vector is frozen, as ``set_task`` leaves it; with
+  it thawed, or with ``render_mode="human"``, every reset is simulated.
 
 Nothing in Metaworld is patched: :func:`fast_env_class` returns a subclass, and the stock classes keep
 their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
@@ -85,8 +89,18 @@ def quat_from_matrix(xmat: npt.ArrayLike) -> npt.NDArray[np.float64]:
 
 
 _NOT_RESET_STATE = frozenset(
-    {"model", "data", "mujoco_renderer", "_reset_snapshot", "_reset_recording", "_model_set_for_task"}
+    {"model", "data", "mujoco_renderer", "_reset_snapshot", "_reset_recording", "_model_set_for_task", "_element_ids"}
 )
+_MOCAP_QUAT = np.array([1, 0, 1, 0])
+
+
+@cache
+def _mujoco() -> Any:
+    import mujoco  # type: ignore[import-untyped]
+
+    return mujoco
+
+
 """Attributes a snapshot never copies: MuJoCo's structures (restored through their state) and its own."""
 
 
@@ -149,8 +163,7 @@ class ResetSnapshot:
         cls, env: Any, written: set[str], fields_before: dict[str, Any], obs: Any, info: dict[str, Any]
     ) -> ResetSnapshot:
         """Snapshot ``env`` right after a simulated reset that wrote the attributes ``written``."""
-        import mujoco  # type: ignore[import-untyped]
-
+        mujoco = _mujoco()
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         state = np.empty(mujoco.mj_stateSize(env.model, spec))
         mujoco.mj_getState(env.model, env.data, state, spec)
@@ -162,8 +175,7 @@ class ResetSnapshot:
 
     def restore(self, env: Any) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
         """Put ``env`` in the snapshot's post-reset state; returns the reset's ``(obs, info)``."""
-        import mujoco
-
+        mujoco = _mujoco()
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         mujoco.mj_resetData(env.model, env.data)
         mujoco.mj_setState(env.model, env.data, self.state, spec)
@@ -246,7 +258,7 @@ class FastSawyerMixin:
     def _simulated_reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
-        if not self._model_set_for_task:
+        if not self._model_set_for_task or not self._freeze_rand_vec:  # a thawed vector draws in each reset_model
             self._model_set_for_task = True
             return super().reset(seed=seed, options=options)  # type: ignore[misc]
         from gymnasium.envs.mujoco import MujocoEnv
@@ -268,6 +280,84 @@ class FastSawyerMixin:
     _reset_snapshot: ResetSnapshot | None = None
     _reset_recording: set[str] | None = None
 
+    def step(self, action: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float64], Any, bool, bool, dict[str, Any]]:
+        """The stock ``step``, with its helpers' numpy calls inlined and name lookups cached; same arithmetic."""
+        if not self._set_task_called or len(action) != 4 or self.curr_path_length >= self.max_path_length:
+            return super().step(action)  # type: ignore[misc]  # the stock errors
+        data = self.data
+        # set_xyz_action
+        pos_delta = np.clip(action[:3], -1, 1) * self.action_scale
+        new_mocap_pos = data.mocap_pos + pos_delta[None]
+        new_mocap_pos[0, :] = np.clip(new_mocap_pos[0, :], self.mocap_low, self.mocap_high)
+        data.mocap_pos[:] = new_mocap_pos
+        data.mocap_quat[:] = _MOCAP_QUAT
+        # do_simulation([a, -a], frame_skip), without gymnasium's shape check (the shape is fixed here)
+        data.ctrl[0] = action[-1]
+        data.ctrl[1] = -action[-1]
+        _mujoco().mj_step(self.model, data, nstep=self.frame_skip)
+        _mujoco().mj_rnePostConstraint(self.model, data)
+        self.curr_path_length += 1
+        for site in self._target_site_config:
+            self._set_pos_site(*site)
+        _mujoco().mj_forward(self.model, data)
+        space = self.sawyer_observation_space
+        obs = np.clip(self._get_obs(), a_max=space.high, a_min=space.low, dtype=np.float64)
+        self._last_stable_obs = obs
+        reward, info = self.evaluate_state(obs, action)  # type: ignore[attr-defined]
+        return obs.copy(), reward, False, self.curr_path_length == self.max_path_length, info
+
+    def _get_obs(self) -> npt.NDArray[np.float64]:
+        """The stock frame stacking (current frame, previous frame, goal or zeros), written into one array."""
+        pos_goal = self._get_pos_goal()  # type: ignore[attr-defined]
+        curr_obs = self._get_curr_obs_combined_no_goal()
+        prev, n, m = self._prev_obs, len(curr_obs), len(curr_obs) + len(self._prev_obs)
+        obs = np.empty(m + len(pos_goal), dtype=np.result_type(curr_obs, prev, pos_goal))
+        obs[:n] = curr_obs
+        obs[n:m] = prev
+        obs[m:] = 0 if self._partially_observable else pos_goal
+        self._prev_obs = curr_obs
+        return obs
+
+    def _set_pos_site(self, name: str, pos: npt.NDArray[Any]) -> None:
+        assert isinstance(pos, np.ndarray) and pos.ndim == 1
+        self.data.site_xpos[self._element_id("site", name)] = pos[:3]
+
+    def get_body_com(self, body_name: str) -> npt.NDArray[np.float64]:
+        return self.data.xpos[self._element_id("body", body_name)]  # a view, as stock
+
+    def get_endeff_pos(self) -> npt.NDArray[np.float64]:
+        return self.data.xpos[self._element_id("body", "hand")]
+
+    @property
+    def tcp_center(self) -> npt.NDArray[np.float64]:
+        site_xpos = self.data.site_xpos
+        return (
+            site_xpos[self._element_id("site", "rightEndEffector")]
+            + site_xpos[self._element_id("site", "leftEndEffector")]
+        ) / 2.0
+
+    def _element_id(self, kind: str, name: str) -> int:
+        """The id of a MuJoCo body/site/geom, cached (ids are fixed by the model file)."""
+        ids = self.__dict__.get("_element_ids")
+        if ids is None:
+            ids = self.__dict__["_element_ids"] = {}
+        key = (kind, name)
+        if key not in ids:
+            ids[key] = getattr(self.model, kind)(name).id
+        return ids[key]
+
+    _set_task_called: bool
+    max_path_length: int
+    action_scale: float
+    mocap_low: npt.NDArray[np.float64]
+    mocap_high: npt.NDArray[np.float64]
+    frame_skip: int
+    model: Any
+    sawyer_observation_space: Any
+    _partially_observable: bool
+    _last_stable_obs: npt.NDArray[np.float64]
+    _target_site_config: list[tuple[str, npt.NDArray[Any]]]
+
     def _get_quat_objects(self) -> npt.NDArray[Any]:
         if self._quaternion_source is None:
             return super()._get_quat_objects()  # type: ignore[misc]
@@ -275,10 +365,11 @@ class FastSawyerMixin:
         return quat_from_matrix(getattr(self.data, kind)(name).xmat)
 
     def _get_curr_obs_combined_no_goal(self) -> npt.NDArray[np.float64]:
-        pos_hand = self.get_endeff_pos()  # type: ignore[attr-defined]
-        finger_right, finger_left = self.data.body("rightclaw"), self.data.body("leftclaw")
-        gripper_distance_apart = np.linalg.norm(finger_right.xpos - finger_left.xpos)
-        gripper_distance_apart = np.clip(gripper_distance_apart / 0.1, 0.0, 1.0)
+        xpos = self.data.xpos
+        pos_hand = xpos[self._element_id("body", "hand")]
+        fingers = xpos[self._element_id("body", "rightclaw")] - xpos[self._element_id("body", "leftclaw")]
+        # np.linalg.norm of a vector is sqrt(x.dot(x)); both square roots are IEEE's correctly rounded one
+        gripper_distance_apart = min(max(math.sqrt(fingers.dot(fingers)) / 0.1, 0.0), 1.0)  # np.clip's result
         obj_pos = self._get_pos_objects()  # type: ignore[attr-defined]
         obj_quat = self._get_quat_objects()
         assert len(obj_pos) % 3 == 0 and len(obj_quat) % 4 == 0

@@ -150,3 +150,21 @@ def test_resets_after_the_first_of_a_task_are_restored_when_the_task_stays() -> 
     env.set_task(ml10_gym.get_task("door-open", 1).to_metaworld())
     env.reset()
     assert len(calls) == 4  # a new task is simulated again
+
+
+@pytest.mark.parametrize("family", ["reach", "sweep-into"])
+def test_every_reset_is_simulated_when_the_random_vector_is_thawed(family: str) -> None:
+    resets = []
+    for env_cls in (stock_env_class(family), fast_env_class(family)):
+        env = env_cls()
+        env.set_task(ml10_gym.get_task(family, 0).to_metaworld())
+        env._freeze_rand_vec, env.seeded_rand_vec = False, True  # Metaworld's own random goals per reset
+        env.seed(1)
+        observations = []
+        for _ in range(3):
+            observations.append(env.reset()[0])
+            observations.append(env.step(np.full(4, 0.5, dtype=np.float32))[0])
+        resets.append(observations)
+    for ours, theirs in zip(resets[1], resets[0], strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+    assert not np.array_equal(resets[1][0], resets[1][2])  # the goals did change between resets

@@ -206,6 +206,16 @@ class FastSawyerMixin:
 
     task_name: str
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Metaworld's state, less what the copy must redo: unpickling builds a fresh model from its XML, so
+        the first reset runs in full (the model fields it sets), and the snapshot (views into the old data)
+        is dropped."""
+        state: dict[str, Any] = super().__getstate__()  # type: ignore[assignment]
+        fields = dict(state["state"])
+        fields["_reset_snapshot"], fields["_model_set_for_task"] = None, False
+        fields.pop("_element_ids", None)
+        return {**state, "state": fields}
+
     def touching_object(self, object_geom_id: int) -> bool:
         if self._pad_ids is None:
             self._pad_ids = (self.data.geom("leftpad_geom").id, self.data.geom("rightpad_geom").id)

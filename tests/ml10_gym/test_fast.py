@@ -168,3 +168,22 @@ def test_every_reset_is_simulated_when_the_random_vector_is_thawed(family: str) 
     for ours, theirs in zip(resets[1], resets[0], strict=True):
         np.testing.assert_array_equal(ours, theirs)
     assert not np.array_equal(resets[1][0], resets[1][2])  # the goals did change between resets
+
+
+@pytest.mark.parametrize("family", ["shelf-place", "door-open"])
+def test_a_copied_env_resets_as_stock_does_when_pickled_after_resets(family: str) -> None:
+    results = []
+    for env_cls in (stock_env_class(family), fast_env_class(family)):
+        env = env_cls()
+        env.set_task(ml10_gym.get_task(family, 2).to_metaworld())
+        env.reset()
+        env.step(np.full(4, 0.5, dtype=np.float32))
+        env.reset()  # the fast class now holds a snapshot
+        out = []
+        for twin in (pickle.loads(pickle.dumps(env)), copy.deepcopy(env)):
+            out.append(twin.reset()[0])
+            out.append(twin.step(np.full(4, -0.5, dtype=np.float32))[0])
+            out.append(twin.reset()[0])
+        results.append(out)
+    for ours, theirs in zip(results[1], results[0], strict=True):
+        np.testing.assert_array_equal(ours, theirs)

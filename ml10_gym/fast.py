@@ -11,10 +11,14 @@ identical to the stock classes', bit for bit (``tests/ml10_gym/test_fast.py`` ch
 - quaternions use the algorithm of scipy's ``from_matrix`` (Shepperd's method, then division by the norm
   summed left to right), on Python floats, for the proper orthonormal matrices MuJoCo produces; any other
   matrix is handed to scipy itself;
-- the per-step observation is assembled by slicing instead of ``np.split`` and ``np.hstack``;
-- from the second reset of a task on, ``reset`` skips the stock code's first ``reset_model``, whose
-  simulation ``mj_resetData`` erases before the second (it matters only for the model fields it sets when
-  the task changes), which halves the cost of those resets.
+- the per-step observation is assembled by slicing into one array instead of ``np.split`` and ``np.hstack``,
+  and ``step`` runs the stock step's helpers (action to mocap, ``do_simulation``, sites, clipping) inline,
+  with MuJoCo's name lookups cached as ids;
+- the first reset of a task runs the stock reset; every later reset of the task restores the state that
+  reset left (:class:`ResetSnapshot`: MuJoCo's integration state and the Python attributes the reset
+  wrote) instead of settling the hand through 50 simulated steps again: about 0.1 ms instead of 5-10 ms.
+  A reset is a function of the task while its random vector is frozen, as ``set_task`` leaves it; with
+  it thawed, or with ``render_mode="human"``, every reset is simulated.
 
 Nothing in Metaworld is patched: :func:`fast_env_class` returns a subclass, and the stock classes keep
 their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
@@ -22,7 +26,9 @@ their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
@@ -82,6 +88,109 @@ def quat_from_matrix(xmat: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
 
 
+_NOT_RESET_STATE = frozenset(
+    {"model", "data", "mujoco_renderer", "_reset_snapshot", "_reset_recording", "_model_set_for_task", "_element_ids"}
+)
+_MOCAP_QUAT = np.array([1, 0, 1, 0])
+
+
+@cache
+def _mujoco() -> Any:
+    import mujoco  # type: ignore[import-untyped]
+
+    return mujoco
+
+
+"""Attributes a snapshot never copies: MuJoCo's structures (restored through their state) and its own."""
+
+
+def _is_view(value: Any) -> bool:
+    return isinstance(value, np.ndarray) and value.base is not None and not value.flags.owndata
+
+
+def _plain_fields(env: Any) -> dict[str, Any]:
+    """A deep copy of the env's Python-side attributes, to tell which of them a reset changes in place."""
+    return {k: copy.deepcopy(v) for k, v in env.__dict__.items() if k not in _NOT_RESET_STATE and not _is_view(v)}
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+        )
+    if isinstance(a, np.random.Generator) and isinstance(b, np.random.Generator):
+        return bool(a.bit_generator.state == b.bit_generator.state)
+    try:
+        return bool(a == b) and type(a) is type(b)
+    except Exception:  # objects without a plain equality: count them as changed
+        return False
+
+
+@dataclass
+class ResetSnapshot:
+    """What a reset of one task leaves behind, restored instead of simulating the reset again.
+
+    With its random vector frozen, a Metaworld reset is a pure function of the task: ``mj_resetData`` erases
+    every earlier episode, then ``reset_model`` settles the hand through 50 simulated steps and places the
+    objects. Restoring means: ``mj_resetData``, MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
+    time, qpos, qvel, act, the solver's warm start, ctrl, applied forces, mocap, ...; what ``mj_step``'s
+    result depends on), one ``mj_forward`` for the positions derived from it (it also rewrites the warm
+    start, so the state is set again after it; solver outputs such as ``efc_force`` may then differ in the
+    last bits from the stock reset's until the first step recomputes them), then the Python-side
+    attributes the reset wrote (found by recording ``__setattr__`` during it, and by comparing the others
+    before and after it). Arrays that are views into MuJoCo's data (``get_body_com`` returns such views)
+    are restored as the same views, so they keep following the simulation as the stock ones do.
+
+    :param state: ``mj_getState(..., mjSTATE_INTEGRATION)`` after the reset.
+    :param warnings: MuJoCo's warning counters after the reset (``mj_resetData`` clears them).
+    :param fields: the Python-side attributes the reset wrote, as they were after it.
+    :param obs: the observation the reset returned.
+    :param info: the info the reset returned.
+    """
+
+    state: npt.NDArray[np.float64]
+    warnings: npt.NDArray[np.int32]
+    fields: dict[str, Any]
+    obs: npt.NDArray[np.float64]
+    info: dict[str, Any]
+
+    @classmethod
+    def take(
+        cls, env: Any, written: set[str], fields_before: dict[str, Any], obs: Any, info: dict[str, Any]
+    ) -> ResetSnapshot:
+        """Snapshot ``env`` right after a simulated reset that wrote the attributes ``written``."""
+        mujoco = _mujoco()
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(env.model, spec))
+        mujoco.mj_getState(env.model, env.data, state, spec)
+        changed = {k for k, v in env.__dict__.items() if k in fields_before and not _same(v, fields_before[k])}
+        new = {k for k in env.__dict__ if k not in fields_before}
+        names = (written | changed | new) - _NOT_RESET_STATE
+        fields = {k: env.__dict__[k] if _is_view(env.__dict__[k]) else copy.deepcopy(env.__dict__[k]) for k in names}
+        return cls(state, env.data.warning.number.copy(), fields, np.array(obs, copy=True), copy.deepcopy(info))
+
+    def restore(self, env: Any) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
+        """Put ``env`` in the snapshot's post-reset state; returns the reset's ``(obs, info)``."""
+        mujoco = _mujoco()
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        mujoco.mj_resetData(env.model, env.data)
+        mujoco.mj_setState(env.model, env.data, self.state, spec)
+        mujoco.mj_forward(env.model, env.data)  # positions and the like, for whoever reads them before a step
+        mujoco.mj_setState(env.model, env.data, self.state, spec)  # mj_forward rewrote the solver's warm start
+        env.data.warning.number[:] = self.warnings
+        for name, value in self.fields.items():
+            if isinstance(value, np.ndarray) and not _is_view(value):
+                value = value.copy()
+            elif not isinstance(value, (int, float, bool, str, bytes, type(None), np.ndarray)):
+                value = copy.deepcopy(value)
+            object.__setattr__(env, name, value)
+        return self.obs.copy(), copy.deepcopy(self.info)
+
+
 class FastSawyerMixin:
     """Overrides of a Metaworld ``SawyerXYZEnv``'s slow helpers; see the module docstring."""
 
@@ -89,6 +198,23 @@ class FastSawyerMixin:
     _obs_obj_max_len: int
     _quaternion_source: tuple[str, str] | None = None
     _pad_ids: tuple[int, int] | None = None
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # Metaworld sets it to the class name and its evaluator maps it back through the stock classes' names.
+        self.task_name = _stock_class_of(type(self)).__name__
+
+    task_name: str
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Metaworld's state, less what the copy must redo: unpickling builds a fresh model from its XML, so
+        the first reset runs in full (the model fields it sets), and the snapshot (views into the old data)
+        is dropped."""
+        state: dict[str, Any] = super().__getstate__()  # type: ignore[assignment]
+        fields = dict(state["state"])
+        fields["_reset_snapshot"], fields["_model_set_for_task"] = None, False
+        fields.pop("_element_ids", None)
+        return {**state, "state": fields}
 
     def touching_object(self, object_geom_id: int) -> bool:
         if self._pad_ids is None:
@@ -105,25 +231,142 @@ class FastSawyerMixin:
     def set_task(self, task: Any) -> None:
         super().set_task(task)  # type: ignore[misc]
         self._model_set_for_task = False
+        self._reset_snapshot = None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        recording = self.__dict__.get("_reset_recording")
+        if recording is not None:
+            recording.add(name)
+        object.__setattr__(self, name, value)
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        """Stock Metaworld runs ``reset_model()`` twice: once, then ``mj_resetData`` and again. The first run
+        """The stock reset, computed once per task and then restored; see :class:`ResetSnapshot`.
+
+        Stock Metaworld runs ``reset_model()`` twice: once, then ``mj_resetData`` and again. The first run
         matters only through the model fields it sets for the task (some envs move bodies there), so it is
-        skipped once those are in place, that is from the second reset of a task on."""
-        if not self._model_set_for_task:
+        skipped from the second reset of a task on. The state a reset leaves is a function of the task alone
+        while the task's random vector is frozen (as ``set_task`` leaves it), so from the second reset of a
+        task on it is restored instead of simulated again. As the stock ``reset``, this one ignores ``seed``
+        (seed with ``env.seed(s)``).
+        """
+        snapshot = self._reset_snapshot
+        if snapshot is not None and self._reset_is_cacheable():
+            return snapshot.restore(self)
+        fields_before = _plain_fields(self)
+        self._reset_recording = set()
+        try:
+            obs, info = self._simulated_reset(seed=seed, options=options)
+            written = self._reset_recording
+        finally:
+            self._reset_recording = None
+        if self._reset_is_cacheable():
+            snapshot = ResetSnapshot.take(self, written, fields_before, obs, info)
+            # A reset that drew random numbers is not a function of the task alone: never restore it.
+            self._reset_snapshot = None if snapshot.fields.keys() & {"_np_random", "np_random"} else snapshot
+        return obs, info
+
+    def _simulated_reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if not self._model_set_for_task or not self._freeze_rand_vec:  # a thawed vector draws in each reset_model
             self._model_set_for_task = True
             return super().reset(seed=seed, options=options)  # type: ignore[misc]
         from gymnasium.envs.mujoco import MujocoEnv
 
         self.curr_path_length = 0
-        obs, info = MujocoEnv.reset(self, seed=seed, options=options)  # type: ignore[arg-type]
+        obs, info = MujocoEnv.reset(self)  # type: ignore[arg-type]  # no seed: the stock reset ignores it
         self._prev_obs = obs[:18].copy()
         obs[18:36] = self._prev_obs
         return obs.astype(np.float64), info
 
+    def _reset_is_cacheable(self) -> bool:
+        # A thawed random vector draws a new state at each reset; "human" rendering draws at each reset.
+        return bool(self._freeze_rand_vec) and getattr(self, "render_mode", None) != "human"
+
     curr_path_length: int
     _prev_obs: npt.NDArray[np.float64]
+    _freeze_rand_vec: bool
     _model_set_for_task = False
+    _reset_snapshot: ResetSnapshot | None = None
+    _reset_recording: set[str] | None = None
+
+    def step(self, action: npt.NDArray[np.float32]) -> tuple[npt.NDArray[np.float64], Any, bool, bool, dict[str, Any]]:
+        """The stock ``step``, with its helpers' numpy calls inlined and name lookups cached; same arithmetic."""
+        if not self._set_task_called or len(action) != 4 or self.curr_path_length >= self.max_path_length:
+            return super().step(action)  # type: ignore[misc]  # the stock errors
+        data = self.data
+        # set_xyz_action
+        pos_delta = np.clip(action[:3], -1, 1) * self.action_scale
+        new_mocap_pos = data.mocap_pos + pos_delta[None]
+        new_mocap_pos[0, :] = np.clip(new_mocap_pos[0, :], self.mocap_low, self.mocap_high)
+        data.mocap_pos[:] = new_mocap_pos
+        data.mocap_quat[:] = _MOCAP_QUAT
+        # do_simulation([a, -a], frame_skip), without gymnasium's shape check (the shape is fixed here)
+        data.ctrl[0] = action[-1]
+        data.ctrl[1] = -action[-1]
+        _mujoco().mj_step(self.model, data, nstep=self.frame_skip)
+        _mujoco().mj_rnePostConstraint(self.model, data)
+        self.curr_path_length += 1
+        for site in self._target_site_config:
+            self._set_pos_site(*site)
+        _mujoco().mj_forward(self.model, data)
+        space = self.sawyer_observation_space
+        obs = np.clip(self._get_obs(), a_max=space.high, a_min=space.low, dtype=np.float64)
+        self._last_stable_obs = obs
+        reward, info = self.evaluate_state(obs, action)  # type: ignore[attr-defined]
+        return obs.copy(), reward, False, self.curr_path_length == self.max_path_length, info
+
+    def _get_obs(self) -> npt.NDArray[np.float64]:
+        """The stock frame stacking (current frame, previous frame, goal or zeros), written into one array."""
+        pos_goal = self._get_pos_goal()  # type: ignore[attr-defined]
+        curr_obs = self._get_curr_obs_combined_no_goal()
+        prev, n, m = self._prev_obs, len(curr_obs), len(curr_obs) + len(self._prev_obs)
+        obs = np.empty(m + len(pos_goal), dtype=np.result_type(curr_obs, prev, pos_goal))
+        obs[:n] = curr_obs
+        obs[n:m] = prev
+        obs[m:] = 0 if self._partially_observable else pos_goal
+        self._prev_obs = curr_obs
+        return obs
+
+    def _set_pos_site(self, name: str, pos: npt.NDArray[Any]) -> None:
+        assert isinstance(pos, np.ndarray) and pos.ndim == 1
+        self.data.site_xpos[self._element_id("site", name)] = pos[:3]
+
+    def get_body_com(self, body_name: str) -> npt.NDArray[np.float64]:
+        return self.data.xpos[self._element_id("body", body_name)]  # a view, as stock
+
+    def get_endeff_pos(self) -> npt.NDArray[np.float64]:
+        return self.data.xpos[self._element_id("body", "hand")]
+
+    @property
+    def tcp_center(self) -> npt.NDArray[np.float64]:
+        site_xpos = self.data.site_xpos
+        return (
+            site_xpos[self._element_id("site", "rightEndEffector")]
+            + site_xpos[self._element_id("site", "leftEndEffector")]
+        ) / 2.0
+
+    def _element_id(self, kind: str, name: str) -> int:
+        """The id of a MuJoCo body/site/geom, cached (ids are fixed by the model file)."""
+        ids = self.__dict__.get("_element_ids")
+        if ids is None:
+            ids = self.__dict__["_element_ids"] = {}
+        key = (kind, name)
+        if key not in ids:
+            ids[key] = getattr(self.model, kind)(name).id
+        return ids[key]
+
+    _set_task_called: bool
+    max_path_length: int
+    action_scale: float
+    mocap_low: npt.NDArray[np.float64]
+    mocap_high: npt.NDArray[np.float64]
+    frame_skip: int
+    model: Any
+    sawyer_observation_space: Any
+    _partially_observable: bool
+    _last_stable_obs: npt.NDArray[np.float64]
+    _target_site_config: list[tuple[str, npt.NDArray[Any]]]
 
     def _get_quat_objects(self) -> npt.NDArray[Any]:
         if self._quaternion_source is None:
@@ -132,10 +375,11 @@ class FastSawyerMixin:
         return quat_from_matrix(getattr(self.data, kind)(name).xmat)
 
     def _get_curr_obs_combined_no_goal(self) -> npt.NDArray[np.float64]:
-        pos_hand = self.get_endeff_pos()  # type: ignore[attr-defined]
-        finger_right, finger_left = self.data.body("rightclaw"), self.data.body("leftclaw")
-        gripper_distance_apart = np.linalg.norm(finger_right.xpos - finger_left.xpos)
-        gripper_distance_apart = np.clip(gripper_distance_apart / 0.1, 0.0, 1.0)
+        xpos = self.data.xpos
+        pos_hand = xpos[self._element_id("body", "hand")]
+        fingers = xpos[self._element_id("body", "rightclaw")] - xpos[self._element_id("body", "leftclaw")]
+        # np.linalg.norm of a vector is sqrt(x.dot(x)); both square roots are IEEE's correctly rounded one
+        gripper_distance_apart = min(max(math.sqrt(fingers.dot(fingers)) / 0.1, 0.0), 1.0)  # np.clip's result
         obj_pos = self._get_pos_objects()  # type: ignore[attr-defined]
         obj_quat = self._get_quat_objects()
         assert len(obj_pos) % 3 == 0 and len(obj_quat) % 4 == 0
@@ -160,6 +404,17 @@ def fast_env_class(family: str) -> type:
     cls.__qualname__ = name
     globals()[name] = cls  # so that pickle (and Metaworld's EzPickle) can find the class
     return cls
+
+
+def _stock_class_of(cls: type) -> type:
+    """The Metaworld class a fast subclass (or a subclass of one) derives from."""
+    for base in cls.__mro__:
+        if base is not FastSawyerMixin and not issubclass(base, FastSawyerMixin):
+            from metaworld.sawyer_xyz_env import SawyerXYZEnv
+
+            if issubclass(base, SawyerXYZEnv):
+                return base
+    raise TypeError(f"{cls.__name__} does not derive from a Metaworld env class")
 
 
 def stock_env_class(family: str) -> type:

@@ -10,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
+from ml10_gym import rendering
 from ml10_gym.fast import fast_env_class, stock_env_class
 from ml10_gym.tasks import (
     ML10Task,
@@ -203,6 +204,9 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     # -- internals ---------------------------------------------------------------------------------------
     def _metaworld_env(self, family: str) -> Any:
         if family not in self._envs:
+            if self.render_mode in ("rgb_array", "depth_array"):
+                rendering.ensure_gl_backend()  # before the first renderer is made
+                rendering.close_at_exit(self)  # EGL prints errors for renderers freed after exit
             env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
             self._envs[family] = env_cls(render_mode=self.render_mode, **self._render_kwargs)
         return self._envs[family]

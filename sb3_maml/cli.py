@@ -5,6 +5,7 @@ ml10-maml reproduce --out runs/smoke --smoke    # the same pipeline in a few min
 ml10-maml train --out runs/a --iterations 50 --inner-lr 0.05
 ml10-maml evaluate runs/a/model.zip --out runs/a
 ml10-maml plot runs/a
+ml10-maml video runs/a/model.zip --family door-close --out runs/a/videos
 """
 
 from __future__ import annotations
@@ -145,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     _run_directory_options(reproduce, "run directory")
     reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
     _training_options(reproduce)
+    _video_options_of_reproduce(reproduce)
 
     evaluate = commands.add_parser(
         "evaluate",
@@ -173,7 +175,62 @@ def build_parser() -> argparse.ArgumentParser:
         "(a finished or an interrupted run).",
     )
     plot.add_argument("run_dir", type=Path, help="a directory written by train, reproduce or evaluate")
+    _video_command(commands)
     return parser
+
+
+def _video_options_of_reproduce(reproduce: argparse.ArgumentParser) -> None:
+    reproduce.add_argument(
+        "--no-video",
+        action="store_true",
+        help="skip the adaptation videos of the held-out families at the end (they need the 'video' extra and a "
+        "GL backend)",
+    )
+
+
+def _video_command(commands: argparse._SubParsersAction) -> None:
+    video = commands.add_parser(
+        "video",
+        help="render a held-out task's episode before and after adaptation, side by side (mp4 and gif)",
+        description="Adapt a saved model to one held-out task and render the episode before adaptation and after K "
+        "inner steps side by side, each under a caption (family, k, return, success and its first step); write "
+        "<family>.mp4 and <family>.gif into --out. Needs the 'video' extra.",
+    )
+    video.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
+    which = video.add_mutually_exclusive_group(required=True)
+    which.add_argument("--family", help="an ML10 family, e.g. door-close")
+    which.add_argument("--all-families", action="store_true", help="one video per held-out family")
+    video.add_argument("--task", type=_number(int, 0, 49), default=0, help="goal variation 0-49 (default 0)")
+    video.add_argument("--steps", type=POSITIVE_INT, help="inner steps of the adapted panel (default: the model's)")
+    video.add_argument("--out", type=Path, required=True, help="directory for the mp4 and gif files")
+    video.add_argument("--seed", type=int, default=0, help="seed of adaptation and rendered episodes (default 0)")
+    video.add_argument(
+        "--max-episode-steps", type=EPISODE_STEPS, default=150, help="episode length (default 150, the paper's)"
+    )
+    video.add_argument("--size", type=_number(int, 32, 1024), default=224, help="panel size in pixels (default 224)")
+
+
+def _video(args: argparse.Namespace) -> None:
+    from sb3_maml.maml_trpo import MAMLTRPO
+    from sb3_maml.video import adaptation_video, held_out_videos
+
+    if not args.model.is_file():
+        raise FileNotFoundError(f"no model file at {args.model}")
+    model = MAMLTRPO.load(args.model)
+    options = {
+        "task_index": args.task,
+        "steps": args.steps,
+        "seed": args.seed,
+        "max_episode_steps": args.max_episode_steps,
+        "size": args.size,
+    }
+    videos = (
+        held_out_videos(model, args.out, **options)
+        if args.all_families
+        else [adaptation_video(model, args.family, args.out, **options)]
+    )
+    for video in videos:
+        print(video.mp4, video.gif, "  ".join(" ".join(e.caption()) for e in video.episodes))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -188,6 +245,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             log.info("wrote %s and results.md/json in %s", ", ".join(results["figures"]), args.run_dir)
         elif args.command == "evaluate":
             _evaluate(args)
+        elif args.command == "video":
+            _video(args)
         else:
             from sb3_maml import experiment
 
@@ -204,9 +263,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out = args.resume
             else:
                 config, seed, out = _config(args), args.seed, args.out
-            run = experiment.train if args.command == "train" else experiment.reproduce
-            run(out, config, seed, progress_bar=not args.no_progress_bar, resume=resume)
-    except (FileNotFoundError, ValueError, TypeError) as error:
+            if args.command == "train":
+                experiment.train(out, config, seed, progress_bar=not args.no_progress_bar, resume=resume)
+            else:
+                experiment.reproduce(
+                    out, config, seed, progress_bar=not args.no_progress_bar, resume=resume, video=not args.no_video
+                )
+    except (FileNotFoundError, ValueError, TypeError, ImportError, RuntimeError) as error:
         log.error("%s", error)
         return 2
     return 0

@@ -198,17 +198,47 @@ def final_evaluation(
 
 
 def reproduce(
-    out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True, resume: bool = False
+    out: Path,
+    config: ExperimentConfig,
+    seed: int = 0,
+    progress_bar: bool = True,
+    resume: bool = False,
+    video: bool = True,
 ) -> dict[str, Any]:
-    """The paper's whole experiment: train, evaluate, draw the five figures, write the tables."""
+    """The paper's whole experiment: train, evaluate, draw the five figures, write the tables.
+
+    With ``video``, it ends with an adaptation video per held-out family in ``out/videos``
+    (:func:`adaptation_videos`).
+    """
     start = time.perf_counter()
     model = train(out, config, seed, progress_bar, resume)
     final_evaluation(model, out, config, seed)
+    if video:
+        adaptation_videos(model, out, config, seed)
     results = make_report(out)
     results["total_wall_clock_s"] = time.perf_counter() - start
     write_json_atomic(out / "results.json", results)
     logger.info("done in %.0f s; results in %s", results["total_wall_clock_s"], out / "results.md")
     return results
+
+
+def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed: int = 0) -> list[dict[str, Any]]:
+    """One video per held-out family in ``out/videos`` (see :mod:`sb3_maml.video`), if the env is ML10's.
+
+    A missing ``video`` extra or GL backend is logged, not raised: the run's results are already written.
+    """
+    if not config.eval_env.startswith("ML10-"):
+        return []
+    from sb3_maml.video import held_out_videos
+
+    try:
+        videos = held_out_videos(
+            model, out / "videos", steps=config.num_inner_steps, seed=seed, max_episode_steps=config.max_episode_steps
+        )
+    except (ImportError, RuntimeError) as error:
+        logger.warning("no adaptation videos: %s", error)
+        return []
+    return [v.summary() for v in videos]
 
 
 def load_run(out: Path) -> tuple[ExperimentConfig, int]:

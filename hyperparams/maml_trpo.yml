@@ -1,0 +1,1 @@
+../sb3_maml/zoo/maml_trpo.yml

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.error import ResetNeeded
 
 import ml10_gym
-from sb3_maml import MAMLTRPO
+from sb3_maml import MAMLTRPO, hub
 from sb3_maml.cli import main
 from sb3_maml.evaluation import evaluate_adaptation
 from tests.sb3_maml.conftest import TINY, point_nav
@@ -74,6 +74,12 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         lambda tmp: main(["evaluate", str(saved_point_nav_model(tmp)), "--out", str(tmp / "e"), "--tasks", "1"]),
         2,
         "spaces do not match|Observation spaces",
+    ),
+    "hub-untrusted": (lambda tmp: hub.load_from_hub("someone/model"), PermissionError, "trust_remote_code=True"),
+    "video-task": (
+        lambda tmp: _parse(["video", "m.zip", "--family", "door-close", "--task", "50", "--out", str(tmp)]),
+        2,
+        "--task.*must be >= 0 and <= 49",
     ),
 }
 

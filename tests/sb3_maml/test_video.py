@@ -52,8 +52,9 @@ def decoded_frames(path: Path) -> list[np.ndarray]:
     return frames
 
 
-def test_video_file_decodes_to_every_frame_side_by_side_when_rendered_headless(tmp_path: Path) -> None:
-    model = MAMLTRPO(
+@pytest.fixture(scope="module")
+def model() -> MAMLTRPO:
+    return MAMLTRPO(
         "MlpPolicy",
         "ML10-door-close-v0",
         meta_batch_size=1,
@@ -62,6 +63,9 @@ def test_video_file_decodes_to_every_frame_side_by_side_when_rendered_headless(t
         seed=0,
         policy_kwargs={"net_arch": {"pi": [8], "vf": [8]}},
     )
+
+
+def test_video_file_decodes_to_every_frame_side_by_side_when_rendered_headless(model: MAMLTRPO, tmp_path: Path) -> None:
     video = adaptation_video(model, "door-close", tmp_path, steps=1, max_episode_steps=STEPS, size=SIZE)
     assert video.mp4 == tmp_path / "door-close.mp4" and video.gif == tmp_path / "door-close.gif"
     assert [e.k for e in video.episodes] == [0, 1]
@@ -94,6 +98,7 @@ def rendered(family: str) -> Any:
     )
 
 
+@pytest.mark.slow  # two fresh interpreters: 59 s with the 2 cores at load 12, about 15 s idle
 def test_two_families_rendered_in_one_process_give_the_frames_each_gives_alone(tmp_path: Path) -> None:
     together = {family: rendered(family) for family in ("door-close", "drawer-open")}
     root = str(Path(__file__).parents[2])
@@ -104,3 +109,16 @@ def test_two_families_rendered_in_one_process_give_the_frames_each_gives_alone(t
         assert alone.shape == frames.shape and alone.std() > 10
         np.testing.assert_array_equal(frames, alone, err_msg=family)
     assert not np.array_equal(together["door-close"], together["drawer-open"])
+
+
+def test_video_command_writes_one_video_per_family_of_a_saved_model(
+    model: MAMLTRPO, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from sb3_maml.cli import main
+
+    model.save(tmp_path / "model.zip")
+    argv = ["video", str(tmp_path / "model.zip"), "--family", "lever-pull", "--task", "7", "--out", str(tmp_path)]
+    assert main([*argv, "--max-episode-steps", "3", "--size", "48"]) == 0
+    assert len(decoded_frames(tmp_path / "lever-pull.mp4")) == 4 and (tmp_path / "lever-pull.gif").is_file()
+    printed = capsys.readouterr().out
+    assert "lever-pull  k=0" in printed and "lever-pull  k=1" in printed

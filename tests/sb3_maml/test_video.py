@@ -98,7 +98,7 @@ def rendered(family: str) -> Any:
     )
 
 
-@pytest.mark.slow  # two fresh interpreters: 59 s with the 2 cores at load 12, about 15 s idle
+@pytest.mark.slow  # two fresh interpreters: 59 s with the 2 cores at load 12, less on an idle machine (not measured)
 def test_two_families_rendered_in_one_process_give_the_frames_each_gives_alone(tmp_path: Path) -> None:
     together = {family: rendered(family) for family in ("door-close", "drawer-open")}
     root = str(Path(__file__).parents[2])

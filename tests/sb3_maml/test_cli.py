@@ -106,7 +106,7 @@ def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: py
     assert "no run directory" in caplog.text
 
 
-@pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"]])
+@pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["video"]])
 def test_help_explains_every_option(command: list[str]) -> None:
     out = subprocess.run([sys.executable, "-m", "sb3_maml.cli", *command, "--help"], capture_output=True, text=True)
     assert out.returncode == 0

@@ -145,7 +145,8 @@ def package(model: MAMLTRPO, run_dir: str | Path, repo_dir: str | Path, repo_id:
     :raises FileNotFoundError: if ``run_dir`` is no run directory.
     """
     run, repo = Path(run_dir), Path(repo_dir)
-    results = hub_results(run)
+    # The model's own counts: it may be a checkpoint of a run that went on.
+    results = hub_results(run) | {"iterations": model._n_updates, "env_steps": model.num_timesteps}
     repo.mkdir(parents=True, exist_ok=True)
     model.save(repo / MODEL_FILE)
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}

@@ -12,7 +12,7 @@ import pytest
 from gymnasium.error import ResetNeeded
 
 import ml10_gym
-from sb3_maml import MAMLTRPO
+from sb3_maml import MAMLTRPO, hub
 from sb3_maml.cli import main
 from sb3_maml.evaluation import evaluate_adaptation
 from tests.sb3_maml.conftest import TINY, point_nav
@@ -88,6 +88,12 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
     "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
     "study-seeds": (lambda tmp: main(["study", "--out", str(tmp), "--seeds", "1", "1"]), 2, r"repeats \[1\]"),
+    "hub-untrusted": (lambda tmp: hub.load_from_hub("someone/model"), PermissionError, "trust_remote_code=True"),
+    "video-task": (
+        lambda tmp: _parse(["video", "m.zip", "--family", "door-close", "--task", "50", "--out", str(tmp)]),
+        2,
+        "--task.*must be >= 0 and <= 49",
+    ),
 }
 
 

@@ -1,7 +1,18 @@
-"""Collecting a meta-batch: the :class:`Sampler` interface, an in-process and a multi-process backend."""
+"""Collecting a meta-batch: the :class:`Sampler` interface, an in-process, a multi-process and a Ray backend
+(:class:`RaySampler` imports Ray only when it is built)."""
 
 from sb3_maml.sampling.base import Rollouts, Sampler, StepHook, StopCollection
 from sb3_maml.sampling.local import VecEnvSampler
+from sb3_maml.sampling.ray import RaySampler
 from sb3_maml.sampling.workers import ProcessSampler, usable_cores
 
-__all__ = ["ProcessSampler", "Rollouts", "Sampler", "StepHook", "StopCollection", "VecEnvSampler", "usable_cores"]
+__all__ = [
+    "ProcessSampler",
+    "RaySampler",
+    "Rollouts",
+    "Sampler",
+    "StepHook",
+    "StopCollection",
+    "VecEnvSampler",
+    "usable_cores",
+]

@@ -1,0 +1,303 @@
+"""RaySampler on a real Ray: results bitwise those of the other samplers, and the faults it survives.
+
+One local Ray (2 CPUs, no dashboard) serves the module. It runs with token authentication, as users'
+do, but with a throwaway token in ``RAY_AUTH_TOKEN`` and ``RAY_TMPDIR`` under pytest's temporary
+directory, so nothing is written to ``~/.ray`` or ``/tmp/ray``.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import ray
+import torch as th
+from ray.cluster_utils import Cluster
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.envs import PointNavEnv
+from sb3_maml.maml_trpo.env_setup import env_factory
+from sb3_maml.sampling import ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
+from tests.sb3_maml.conftest import TINY, point_nav
+from tests.sb3_maml.test_sampling import TASKS, HangsOnce, StepLog
+
+ROLLOUT_FIELDS = ("observations", "actions", "rewards", "episode_starts", "log_probs")
+RAY_VARIABLES = ("RAY_AUTH_TOKEN", "RAY_AUTH_MODE", "RAY_TMPDIR")
+
+
+@pytest.fixture(scope="module")
+def ray_environment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """A throwaway auth token, and Ray's files under pytest's temporary directory."""
+    saved = {name: os.environ.get(name) for name in RAY_VARIABLES}
+    os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
+    os.environ["RAY_TMPDIR"] = str(tmp_path_factory.mktemp("ray"))
+    os.environ.pop("RAY_AUTH_MODE", None)
+    yield
+    for name, value in saved.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
+
+
+def start_local_ray() -> None:
+    ray.init(address="local", num_cpus=2, include_dashboard=False)
+
+
+@pytest.fixture(scope="module")
+def local_ray(ray_environment: None) -> Iterator[None]:
+    start_local_ray()
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture
+def with_ray(local_ray: None) -> None:
+    """The module's Ray, started again if a test that needed a cluster of its own shut it down."""
+    if not ray.is_initialized():
+        start_local_ray()
+
+
+def tiny_policy_and_params(n_tasks: int = len(TASKS)) -> tuple[Any, adaptation.Params]:
+    policy = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY).policy
+    names = adaptation.actor_parameter_names(policy)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), n_tasks)
+    # Other parameters for each task, so that a block collected with another block's rows would show.
+    shift = 0.01 * th.arange(n_tasks, dtype=th.float32)
+    return policy, {k: v + shift.reshape(-1, *[1] * (v.dim() - 1)) for k, v in params.items()}
+
+
+POLICY, PARAMS = tiny_policy_and_params()
+
+
+def factory() -> gym.Env:
+    return gym.make("MAML-PointNav-v0", max_episode_steps=10)
+
+
+@pytest.fixture(scope="module")
+def two_actors(local_ray: None) -> Iterator[RaySampler]:
+    sampler = RaySampler(factory, POLICY, 2)
+    yield sampler
+    sampler.close()
+
+
+class StepRecorder:
+    def __init__(self) -> None:
+        self.calls: list[tuple[int, list[bool]]] = []
+        self.episodes: list[tuple[int, float, int]] = []  # (call, return, length)
+
+    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+        self.calls.append((n_envs, dones.tolist()))
+        for info in infos:
+            if "episode" in info:
+                self.episodes.append((len(self.calls), info["episode"]["r"], info["episode"]["l"]))
+        return True
+
+
+def in_process(n_steps: int, seed: int = 7) -> tuple[Rollouts, StepRecorder]:
+    """The reference: the in-process sampler, one column per task."""
+    sampler = VecEnvSampler(DummyVecEnv([lambda: Monitor(factory()) for _ in TASKS]), POLICY)
+    steps = StepRecorder()
+    rollouts = sampler.collect(TASKS, PARAMS, n_steps, steps, seed)
+    sampler.close()
+    return rollouts, steps
+
+
+def collect(sampler: Any, n_steps: int = 25, seed: int = 7) -> tuple[Rollouts, StepRecorder]:
+    steps = StepRecorder()
+    return sampler.collect(TASKS, PARAMS, n_steps, steps, seed), steps
+
+
+def assert_same_rollouts(actual: Rollouts, expected: Rollouts) -> None:
+    for name in ROLLOUT_FIELDS:
+        np.testing.assert_array_equal(getattr(actual, name), getattr(expected, name), err_msg=name)
+    assert actual.episode_returns == expected.episode_returns
+    assert actual.episode_successes == expected.episode_successes
+
+
+def test_rollouts_and_callback_steps_are_bitwise_those_of_the_other_samplers_for_any_number_of_actors(
+    two_actors: RaySampler,
+) -> None:
+    reference, reference_steps = in_process(25)
+    assert reference_steps.episodes  # episodes end within the budget: their infos are replayed too
+    process_sampler = ProcessSampler(factory, POLICY, 2)
+    processes, _ = collect(process_sampler)
+    process_sampler.close()
+    assert_same_rollouts(processes, reference)
+    one, three = RaySampler(factory, POLICY, 1), RaySampler(factory, POLICY, 3, actor_options={"num_cpus": 0.5})
+    for sampler in (one, two_actors, three):  # 3 actors: blocks of unequal size, half a CPU each here
+        rollouts, steps = collect(sampler)
+        assert_same_rollouts(rollouts, reference)
+        assert steps.calls == reference_steps.calls and steps.episodes == reference_steps.episodes
+    one.close()
+    three.close()
+
+
+def test_actors_keep_their_processes_and_envs_across_calls_without_changing_results(two_actors: RaySampler) -> None:
+    pids = ray.get([actor.ready.remote() for actor in two_actors._actors])
+    first, _ = collect(two_actors, seed=3)
+    collect(two_actors, n_steps=15, seed=4)
+    again, _ = collect(two_actors, seed=3)
+    assert ray.get([actor.ready.remote() for actor in two_actors._actors]) == pids and two_actors.restarts == 0
+    assert_same_rollouts(again, first)
+
+
+def test_a_callback_returning_false_stops_the_collection(two_actors: RaySampler) -> None:
+    with pytest.raises(StopCollection):
+        two_actors.collect(TASKS, PARAMS, 25, lambda *_: False, 0)
+
+
+def test_two_maml_trpo_iterations_on_ray_give_the_process_samplers_parameters_bitwise(two_actors: RaySampler) -> None:
+    def train(sampler: Any) -> tuple[MAMLTRPO, StepLog]:
+        model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+        model._sampler = sampler or ProcessSampler(env_factory(model.env.envs[0]), model.policy, 2)
+        log = StepLog()
+        model.learn(2 * model.steps_per_iteration, callback=log)
+        if sampler is None:
+            model._sampler.close()
+        return model, log
+
+    reference, reference_log = train(None)
+    model, log = train(two_actors)  # the same architecture as the module's sampler: only parameters travel
+    for key, value in reference.policy.state_dict().items():
+        assert th.equal(model.policy.state_dict()[key], value), key
+    assert log.timesteps == reference_log.timesteps and log.episode_ends == reference_log.episode_ends
+
+
+class Broken(PointNavEnv):
+    def step(self, action: Any) -> Any:
+        raise RuntimeError("the simulator exploded")
+
+
+def broken_factory() -> gym.Env:
+    return gym.wrappers.TimeLimit(Broken(), 5)
+
+
+def test_an_env_error_in_an_actor_is_reported_and_not_retried(with_ray: None) -> None:
+    sampler = RaySampler(broken_factory, POLICY, 1)
+    with pytest.raises(RuntimeError, match="the simulator exploded"):
+        collect(sampler)
+    assert sampler.restarts == 0
+    sampler.close()
+
+
+class DiesOnce(PointNavEnv):
+    """Kills its own process on its first step if a flag file exists (and removes it), as the OOM killer would."""
+
+    flag = ""
+
+    def step(self, action: Any) -> Any:
+        if self.flag and os.path.exists(self.flag):
+            os.remove(self.flag)
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().step(action)
+
+
+def dies_once_factory(flag: str) -> Any:
+    def make() -> gym.Env:
+        env = DiesOnce()
+        env.flag = flag
+        return gym.wrappers.TimeLimit(env, 10)
+
+    return make
+
+
+def test_a_killed_actor_is_restarted_and_its_block_collected_again(with_ray: None, tmp_path: Path) -> None:
+    reference, _ = in_process(25)
+    flag = tmp_path / "die"
+    flag.write_text("")  # the first env to step removes it and kills its actor, mid-collection
+    sampler = RaySampler(dies_once_factory(str(flag)), POLICY, 2)
+    pids = ray.get([actor.ready.remote() for actor in sampler._actors])
+    rollouts, _ = collect(sampler)
+    assert sampler.restarts == 1 and len(set(pids) & set(ray.get([a.ready.remote() for a in sampler._actors]))) == 1
+    assert_same_rollouts(rollouts, reference)
+    sampler.close()
+
+
+def hang_factory(flag: str) -> Any:
+    def make() -> gym.Env:
+        env = HangsOnce()
+        env.flag = flag
+        return gym.wrappers.TimeLimit(env, 10)
+
+    return make
+
+
+def test_a_hung_actor_is_killed_after_the_timeout_and_its_block_collected_again(with_ray: None, tmp_path: Path) -> None:
+    reference, _ = in_process(25)
+    flag = tmp_path / "hang"
+    flag.write_text("")  # the first env to step removes it and sleeps 60 s
+    sampler = RaySampler(hang_factory(str(flag)), POLICY, 2, timeout=3.0)
+    start = time.monotonic()
+    rollouts, _ = collect(sampler)
+    assert time.monotonic() - start < 40 and sampler.restarts == 1  # after ~3 s, not the 60 s hang
+    assert_same_rollouts(rollouts, reference)
+    sampler.close()
+
+
+class AlwaysHangs(PointNavEnv):
+    def step(self, action: Any) -> Any:
+        time.sleep(60)
+        return super().step(action)
+
+
+def always_hangs_factory() -> gym.Env:
+    return gym.wrappers.TimeLimit(AlwaysHangs(), 10)
+
+
+def test_a_block_that_keeps_failing_gives_a_clear_error_after_max_restarts(with_ray: None) -> None:
+    sampler = RaySampler(always_hangs_factory, POLICY, 1, timeout=1.0, max_restarts=1)
+    with pytest.raises(RuntimeError, match=r"failed 2 times collecting tasks 0-3 .*max_restarts=1"):
+        collect(sampler, n_steps=5)
+    assert sampler.restarts == 1
+    sampler.close()
+
+
+def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(ray_environment: None) -> None:
+    ray.shutdown()  # this test needs a cluster of its own; the module's Ray restarts for later tests
+    reference, _ = in_process(400)
+    health = {"health_check_period_ms": 500, "health_check_failure_threshold": 2, "health_check_timeout_ms": 500}
+    cluster = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 2, "include_dashboard": False, "_system_config": health},
+    )
+    try:
+        worker = cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        ray.init(address=cluster.address)
+        sampler = RaySampler(factory, POLICY, 2)
+        nodes = ray.get([actor.node_id.remote() for actor in sampler._actors])
+        assert sorted(nodes) == sorted([cluster.head_node.node_id, worker.node_id])  # spread over both
+        threading.Timer(0.3, cluster.remove_node, (worker,)).start()
+        rollouts, _ = collect(sampler, n_steps=400)
+        assert sampler.restarts == 1
+        assert ray.get([actor.node_id.remote() for actor in sampler._actors]) == [cluster.head_node.node_id] * 2
+        assert_same_rollouts(rollouts, reference)
+        sampler.close()
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+
+
+def test_without_ray_installed_the_error_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    with pytest.raises(ImportError, match=r'pip install "ml10-maml\[ray\]"'):
+        RaySampler(factory, POLICY, 1)
+
+
+def test_importing_the_package_and_its_samplers_does_not_import_ray() -> None:
+    code = "import sys, sb3_maml, sb3_maml.sampling; assert 'ray' not in sys.modules, 'ray was imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)

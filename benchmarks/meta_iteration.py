@@ -1,26 +1,38 @@
 """MAML-TRPO meta-iterations at the paper's configuration, with 1 and N sampler workers, side by side.
 
     python benchmarks/meta_iteration.py [--workers 1 2] [--iterations 1] [--env ML10-train-v0]
+        [--sampler process ray ray-cluster]
 
 Paper configuration: 20 tasks x 10 episodes x 150 steps, before and after one inner step (60,000 env steps
 per iteration), second-order outer step with 10 conjugate-gradient iterations. Each worker count runs in a
 fresh process; start-up (model, envs, workers) is included in the iteration's time. Printed: the split
 between sampling and learner, env steps/s with its ratio to one stock Metaworld env on the same families
-(harmonic mean over the families, measured in the same run), and peak memory (main process plus
-workers, from /proc's VmHWM).
+(harmonic mean over the families, measured in the same run), and peak memory (the main process and all
+its descendants: workers, and Ray's own processes where it started them; from /proc's VmHWM).
+
+``--sampler`` compares backends: ``process`` (ProcessSampler), ``ray`` (RaySampler on a local Ray it
+starts) and ``ray-cluster`` (RaySampler on a two-node ``ray.cluster_utils.Cluster`` on this machine, one
+CPU per worker spread over the nodes; its start-up includes the cluster's). With more than one, a last
+table gives each backend's start-up, per-iteration sampling time and sampling steps/s as ratios to the
+process sampler's with the same number of workers, measured in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import ml10_gym
 from benchmarks._timing import harmonic_mean, stock_rate
+
+SAMPLERS = ("process", "ray", "ray-cluster")
 
 
 def peak_rss_mb(pid: int | str = "self") -> float:
@@ -30,16 +42,58 @@ def peak_rss_mb(pid: int | str = "self") -> float:
     return float("nan")
 
 
-def child(workers: int, iterations: int, env_id: str) -> None:
+def descendants(pid: int) -> list[int]:
+    """Every process below ``pid``, from /proc's parent links."""
+    children: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        for child_pid in children.get(todo.pop(), []):
+            found.append(child_pid)
+            todo.append(child_pid)
+    return found
+
+
+def tree_peak_rss_mb() -> float:
+    total = peak_rss_mb()
+    for pid in descendants(os.getpid()):
+        with contextlib.suppress(OSError):  # gone meanwhile
+            total += peak_rss_mb(pid)
+    return total
+
+
+def start_cluster(workers: int) -> Any:
+    """A two-node Ray cluster on this machine, ``workers`` CPUs over the two nodes, and connect to it."""
+    import ray
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": (workers + 1) // 2, "include_dashboard": False})
+    cluster.add_node(num_cpus=max(1, workers // 2))
+    cluster.wait_for_nodes()
+    ray.init(address=cluster.address)
+    return cluster
+
+
+def child(workers: int, iterations: int, env_id: str, sampler: str = "process") -> None:
     import torch as th
 
     from sb3_maml import MAMLTRPO
-    from sb3_maml.sampling import ProcessSampler
+    from sb3_maml.maml_trpo.env_setup import env_factory
 
     th.set_num_threads(1)
     start = time.perf_counter()
+    cluster = start_cluster(workers) if sampler == "ray-cluster" else None
     model = MAMLTRPO("MlpPolicy", env_id, seed=0, n_workers=workers)
     _, callback = model._setup_learn(model.steps_per_iteration * iterations, None)
+    if sampler != "process":
+        from sb3_maml.sampling import RaySampler
+
+        model._sampler = RaySampler(env_factory(model.env.envs[0]), model.policy, workers)
     model.sampler  # noqa: B018  # starts the workers: part of start-up
     startup = time.perf_counter() - start
     sampling, learner = [], []
@@ -50,13 +104,18 @@ def child(workers: int, iterations: int, env_id: str) -> None:
         t = time.perf_counter()
         model.train()
         learner.append(time.perf_counter() - t)
-    memory = peak_rss_mb()
-    if isinstance(model.sampler, ProcessSampler):
-        memory += sum(peak_rss_mb(p.pid) for p in model.sampler._processes if p.pid)
+    memory = tree_peak_rss_mb()
+    model.sampler.close()
+    if cluster is not None:
+        import ray
+
+        ray.shutdown()
+        cluster.shutdown()
     steps = model.steps_per_iteration * iterations
     print(
         json.dumps(
             {
+                "sampler": sampler,
                 "workers": workers,
                 "startup_s": startup,
                 "sampling_s": sum(sampling),
@@ -73,41 +132,65 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts to compare (default 1 2)")
     parser.add_argument("--iterations", type=int, default=1, help="meta-iterations per run (default 1)")
     parser.add_argument("--env", default="ML10-train-v0", help="meta-env id (default ML10-train-v0)")
+    parser.add_argument(
+        "--sampler",
+        nargs="+",
+        choices=SAMPLERS,
+        default=["process"],
+        help="backends to compare (default process; ray and ray-cluster need the ray extra)",
+    )
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
-        child(args.child, args.iterations, args.env)
+        child(args.child, args.iterations, args.env, args.sampler[0])
         return
     one_env = harmonic_mean([stock_rate(f, 2000) for f in ml10_gym.TRAIN_TASKS])
     print(f"one stock env, training families (harmonic mean): {one_env:,.0f} steps/s")
-    print(
-        f"{'workers':>7}{'start-up s':>11}{'sampling s':>11}{'learner s':>10}{'learner %':>10}"
-        f"{'steps/s':>9}{'x one env':>10}{'peak MB':>9}"
-    )
-    for workers in args.workers:
-        out = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "benchmarks.meta_iteration",
-                "--child",
-                str(workers),
-                "--iterations",
-                str(args.iterations),
-                "--env",
-                args.env,
-            ],
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-        r = json.loads(out.stdout.strip().splitlines()[-1])
-        total = r["startup_s"] + r["sampling_s"] + r["learner_s"]
-        rate = r["steps"] / total
+    results: Results = {}
+    for sampler in args.sampler:
+        if len(args.sampler) > 1:
+            print(f"sampler: {sampler}")
         print(
-            f"{workers:>7}{r['startup_s']:>11.1f}{r['sampling_s']:>11.1f}{r['learner_s']:>10.1f}"
-            f"{100 * r['learner_s'] / total:>9.0f}%{rate:>9,.0f}{rate / one_env:>10.2f}{r['peak_memory_mb']:>9.0f}"
+            f"{'workers':>7}{'start-up s':>11}{'sampling s':>11}{'learner s':>10}{'learner %':>10}"
+            f"{'steps/s':>9}{'x one env':>10}{'peak MB':>9}"
         )
+        for workers in args.workers:
+            command = [sys.executable, "-m", "benchmarks.meta_iteration", "--child", str(workers)]
+            command += ["--iterations", str(args.iterations), "--env", args.env, "--sampler", sampler]
+            out = subprocess.run(command, capture_output=True, text=True, check=True)
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            results[sampler, workers] = r
+            total = r["startup_s"] + r["sampling_s"] + r["learner_s"]
+            rate = r["steps"] / total
+            print(
+                f"{workers:>7}{r['startup_s']:>11.1f}{r['sampling_s']:>11.1f}{r['learner_s']:>10.1f}"
+                f"{100 * r['learner_s'] / total:>9.0f}%{rate:>9,.0f}{rate / one_env:>10.2f}"
+                f"{r['peak_memory_mb']:>9.0f}"
+            )
+    if len(args.sampler) > 1 and "process" in args.sampler:
+        print_ratios(results, args.sampler, args.workers, args.iterations)
+
+
+Results = dict[tuple[str, int], dict[str, Any]]
+
+
+def print_ratios(results: Results, samplers: list[str], workers: list[int], n: int) -> None:
+    """Each backend against the process sampler with as many workers, measured in the same run."""
+    print(f"per iteration ({n} measured), and as a ratio to the process sampler with as many workers")
+    print(
+        f"{'sampler':>12}{'workers':>8}{'start-up s':>11}{'x proc':>7}{'sampling s':>11}{'x proc':>7}"
+        f"{'sampling steps/s':>17}{'x proc':>7}{'peak MB':>8}{'x proc':>7}"
+    )
+    for sampler in samplers:
+        for count in workers:
+            r, p = results[sampler, count], results["process", count]
+            sampling, rate = r["sampling_s"] / n, r["steps"] / r["sampling_s"]
+            print(
+                f"{sampler:>12}{count:>8}{r['startup_s']:>11.1f}{r['startup_s'] / p['startup_s']:>7.2f}"
+                f"{sampling:>11.1f}{r['sampling_s'] / p['sampling_s']:>7.2f}{rate:>17,.0f}"
+                f"{rate / (p['steps'] / p['sampling_s']):>7.2f}{r['peak_memory_mb']:>8.0f}"
+                f"{r['peak_memory_mb'] / p['peak_memory_mb']:>7.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -75,7 +75,24 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         2,
         "spaces do not match|Observation spaces",
     ),
+    "ray-sampler-argument": (
+        lambda tmp: _ray_sampler(max_restarts=-1),
+        ValueError,
+        "max_restarts must be an integer >= 0, got -1",
+    ),
+    "ray-not-installed": (lambda tmp: _ray_sampler(without_ray=True), ImportError, r'pip install "ml10-maml\[ray\]"'),
 }
+
+
+def _ray_sampler(without_ray: bool = False, **kwargs: object) -> object:
+    """A RaySampler refused before Ray starts: by its argument check, or (without_ray) as if Ray were missing."""
+    import sys
+    from unittest import mock
+
+    from sb3_maml.sampling import RaySampler
+
+    with mock.patch.dict(sys.modules, {"ray": None} if without_ray else {}):
+        return RaySampler(point_nav, tiny().policy, 1, **kwargs)  # type: ignore[arg-type]
 
 
 def _vec_env(n: int) -> object:

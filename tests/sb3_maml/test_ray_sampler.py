@@ -32,7 +32,7 @@ from sb3_maml.envs import PointNavEnv
 from sb3_maml.maml_trpo.env_setup import env_factory
 from sb3_maml.sampling import ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
 from tests.sb3_maml.conftest import TINY, point_nav
-from tests.sb3_maml.test_sampling import TASKS, HangsOnce, StepLog
+from tests.sb3_maml.test_sampling import TASKS, StepLog
 
 ROLLOUT_FIELDS = ("observations", "actions", "rewards", "episode_starts", "log_probs")
 RAY_VARIABLES = ("RAY_AUTH_TOKEN", "RAY_AUTH_MODE", "RAY_TMPDIR")
@@ -194,22 +194,32 @@ def test_an_env_error_in_an_actor_is_reported_and_not_retried(with_ray: None) ->
     sampler.close()
 
 
-class DiesOnce(PointNavEnv):
-    """Kills its own process on its first step if a flag file exists (and removes it), as the OOM killer would."""
+def claim(flag: str) -> bool:
+    """True for the one caller that removes the flag file (actors race for it)."""
+    try:
+        os.remove(flag)
+    except (FileNotFoundError, ValueError):
+        return False
+    return True
 
-    flag = ""
+
+class FailsOnce(PointNavEnv):
+    """On the first step of any env of the run (the one that claims the flag file): dies or hangs."""
+
+    flag, fault = "", "die"
 
     def step(self, action: Any) -> Any:
-        if self.flag and os.path.exists(self.flag):
-            os.remove(self.flag)
-            os.kill(os.getpid(), signal.SIGKILL)
+        if self.flag and claim(self.flag):
+            if self.fault == "die":  # as the OOM killer would
+                os.kill(os.getpid(), signal.SIGKILL)
+            time.sleep(60)  # as a stuck simulator would
         return super().step(action)
 
 
-def dies_once_factory(flag: str) -> Any:
+def fails_once_factory(flag: str, fault: str) -> Any:
     def make() -> gym.Env:
-        env = DiesOnce()
-        env.flag = flag
+        env = FailsOnce()
+        env.flag, env.fault = flag, fault
         return gym.wrappers.TimeLimit(env, 10)
 
     return make
@@ -219,7 +229,7 @@ def test_a_killed_actor_is_restarted_and_its_block_collected_again(with_ray: Non
     reference, _ = in_process(25)
     flag = tmp_path / "die"
     flag.write_text("")  # the first env to step removes it and kills its actor, mid-collection
-    sampler = RaySampler(dies_once_factory(str(flag)), POLICY, 2)
+    sampler = RaySampler(fails_once_factory(str(flag), "die"), POLICY, 2)
     pids = ray.get([actor.ready.remote() for actor in sampler._actors])
     rollouts, _ = collect(sampler)
     assert sampler.restarts == 1 and len(set(pids) & set(ray.get([a.ready.remote() for a in sampler._actors]))) == 1
@@ -227,20 +237,11 @@ def test_a_killed_actor_is_restarted_and_its_block_collected_again(with_ray: Non
     sampler.close()
 
 
-def hang_factory(flag: str) -> Any:
-    def make() -> gym.Env:
-        env = HangsOnce()
-        env.flag = flag
-        return gym.wrappers.TimeLimit(env, 10)
-
-    return make
-
-
 def test_a_hung_actor_is_killed_after_the_timeout_and_its_block_collected_again(with_ray: None, tmp_path: Path) -> None:
     reference, _ = in_process(25)
     flag = tmp_path / "hang"
     flag.write_text("")  # the first env to step removes it and sleeps 60 s
-    sampler = RaySampler(hang_factory(str(flag)), POLICY, 2, timeout=3.0)
+    sampler = RaySampler(fails_once_factory(str(flag), "hang"), POLICY, 2, timeout=3.0)
     start = time.monotonic()
     rollouts, _ = collect(sampler)
     assert time.monotonic() - start < 40 and sampler.restarts == 1  # after ~3 s, not the 60 s hang
@@ -266,9 +267,21 @@ def test_a_block_that_keeps_failing_gives_a_clear_error_after_max_restarts(with_
     sampler.close()
 
 
+class Slow(PointNavEnv):
+    """Takes 5 ms a step, so that a collection lasts long enough to lose a node during it."""
+
+    def step(self, action: Any) -> Any:
+        time.sleep(0.005)
+        return super().step(action)
+
+
+def slow_factory() -> gym.Env:
+    return gym.wrappers.TimeLimit(Slow(), 10)
+
+
 def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(ray_environment: None) -> None:
     ray.shutdown()  # this test needs a cluster of its own; the module's Ray restarts for later tests
-    reference, _ = in_process(400)
+    reference, _ = in_process(200)
     health = {"health_check_period_ms": 500, "health_check_failure_threshold": 2, "health_check_timeout_ms": 500}
     cluster = Cluster(
         initialize_head=True,
@@ -278,11 +291,11 @@ def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(r
         worker = cluster.add_node(num_cpus=1)
         cluster.wait_for_nodes()
         ray.init(address=cluster.address)
-        sampler = RaySampler(factory, POLICY, 2)
+        sampler = RaySampler(slow_factory, POLICY, 2)
         nodes = ray.get([actor.node_id.remote() for actor in sampler._actors])
         assert sorted(nodes) == sorted([cluster.head_node.node_id, worker.node_id])  # spread over both
-        threading.Timer(0.3, cluster.remove_node, (worker,)).start()
-        rollouts, _ = collect(sampler, n_steps=400)
+        threading.Timer(0.5, cluster.remove_node, (worker,)).start()  # each block takes 2 s
+        rollouts, _ = collect(sampler, n_steps=200)
         assert sampler.restarts == 1
         assert ray.get([actor.node_id.remote() for actor in sampler._actors]) == [cluster.head_node.node_id] * 2
         assert_same_rollouts(rollouts, reference)
@@ -290,12 +303,6 @@ def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(r
     finally:
         ray.shutdown()
         cluster.shutdown()
-
-
-def test_without_ray_installed_the_error_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
-    with pytest.raises(ImportError, match=r'pip install "ml10-maml\[ray\]"'):
-        RaySampler(factory, POLICY, 1)
 
 
 def test_importing_the_package_and_its_samplers_does_not_import_ray() -> None:

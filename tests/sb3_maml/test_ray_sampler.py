@@ -34,6 +34,9 @@ from sb3_maml.sampling import ProcessSampler, RaySampler, Rollouts, StopCollecti
 from tests.sb3_maml.conftest import TINY, point_nav
 from tests.sb3_maml.test_sampling import TASKS, StepLog
 
+# The module's Ray has 2 CPUs and its two-actor sampler lives through the module: a quarter CPU per actor
+# leaves room for the samplers the tests start beside it.
+QUARTER = {"actor_options": {"num_cpus": 0.25}}
 ROLLOUT_FIELDS = ("observations", "actions", "rewards", "episode_starts", "log_probs")
 RAY_VARIABLES = ("RAY_AUTH_TOKEN", "RAY_AUTH_MODE", "RAY_TMPDIR")
 
@@ -89,7 +92,7 @@ def factory() -> gym.Env:
 
 @pytest.fixture(scope="module")
 def two_actors(local_ray: None) -> Iterator[RaySampler]:
-    sampler = RaySampler(factory, POLICY, 2)
+    sampler = RaySampler(factory, POLICY, 2, **QUARTER)
     yield sampler
     sampler.close()
 
@@ -137,8 +140,8 @@ def test_rollouts_and_callback_steps_are_bitwise_those_of_the_other_samplers_for
     processes, _ = collect(process_sampler)
     process_sampler.close()
     assert_same_rollouts(processes, reference)
-    one, three = RaySampler(factory, POLICY, 1), RaySampler(factory, POLICY, 3, actor_options={"num_cpus": 0.5})
-    for sampler in (one, two_actors, three):  # 3 actors: blocks of unequal size, half a CPU each here
+    one, three = RaySampler(factory, POLICY, 1, **QUARTER), RaySampler(factory, POLICY, 3, **QUARTER)
+    for sampler in (one, two_actors, three):  # 3 actors: blocks of unequal size
         rollouts, steps = collect(sampler)
         assert_same_rollouts(rollouts, reference)
         assert steps.calls == reference_steps.calls and steps.episodes == reference_steps.episodes
@@ -187,7 +190,7 @@ def broken_factory() -> gym.Env:
 
 
 def test_an_env_error_in_an_actor_is_reported_and_not_retried(with_ray: None) -> None:
-    sampler = RaySampler(broken_factory, POLICY, 1)
+    sampler = RaySampler(broken_factory, POLICY, 1, **QUARTER)
     with pytest.raises(RuntimeError, match="the simulator exploded"):
         collect(sampler)
     assert sampler.restarts == 0
@@ -229,7 +232,7 @@ def test_a_killed_actor_is_restarted_and_its_block_collected_again(with_ray: Non
     reference, _ = in_process(25)
     flag = tmp_path / "die"
     flag.write_text("")  # the first env to step removes it and kills its actor, mid-collection
-    sampler = RaySampler(fails_once_factory(str(flag), "die"), POLICY, 2)
+    sampler = RaySampler(fails_once_factory(str(flag), "die"), POLICY, 2, **QUARTER)
     pids = ray.get([actor.ready.remote() for actor in sampler._actors])
     rollouts, _ = collect(sampler)
     assert sampler.restarts == 1 and len(set(pids) & set(ray.get([a.ready.remote() for a in sampler._actors]))) == 1
@@ -241,7 +244,7 @@ def test_a_hung_actor_is_killed_after_the_timeout_and_its_block_collected_again(
     reference, _ = in_process(25)
     flag = tmp_path / "hang"
     flag.write_text("")  # the first env to step removes it and sleeps 60 s
-    sampler = RaySampler(fails_once_factory(str(flag), "hang"), POLICY, 2, timeout=3.0)
+    sampler = RaySampler(fails_once_factory(str(flag), "hang"), POLICY, 2, timeout=3.0, **QUARTER)
     start = time.monotonic()
     rollouts, _ = collect(sampler)
     assert time.monotonic() - start < 40 and sampler.restarts == 1  # after ~3 s, not the 60 s hang
@@ -260,7 +263,7 @@ def always_hangs_factory() -> gym.Env:
 
 
 def test_a_block_that_keeps_failing_gives_a_clear_error_after_max_restarts(with_ray: None) -> None:
-    sampler = RaySampler(always_hangs_factory, POLICY, 1, timeout=1.0, max_restarts=1)
+    sampler = RaySampler(always_hangs_factory, POLICY, 1, timeout=1.0, max_restarts=1, **QUARTER)
     with pytest.raises(RuntimeError, match=r"failed 2 times collecting tasks 0-3 .*max_restarts=1"):
         collect(sampler, n_steps=5)
     assert sampler.restarts == 1
@@ -291,7 +294,7 @@ def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(r
         worker = cluster.add_node(num_cpus=1)
         cluster.wait_for_nodes()
         ray.init(address=cluster.address)
-        sampler = RaySampler(slow_factory, POLICY, 2)
+        sampler = RaySampler(slow_factory, POLICY, 2, **QUARTER)
         nodes = ray.get([actor.node_id.remote() for actor in sampler._actors])
         assert sorted(nodes) == sorted([cluster.head_node.node_id, worker.node_id])  # spread over both
         threading.Timer(0.5, cluster.remove_node, (worker,)).start()  # each block takes 2 s

@@ -1,12 +1,15 @@
-"""Collecting a meta-batch: the :class:`Sampler` interface, in-process and multi-process backends."""
+"""Collecting a meta-batch: the :class:`Sampler` interface, an in-process, a multi-process and a Ray backend
+(:class:`RaySampler` imports Ray only when it is built)."""
 
 from sb3_maml.sampling.base import Rollouts, Sampler, StepHook, StopCollection
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
+from sb3_maml.sampling.ray import RaySampler
 from sb3_maml.sampling.workers import ProcessSampler, SamplerError, usable_cores
 
 __all__ = [
     "LocalSampler",
     "ProcessSampler",
+    "RaySampler",
     "Rollouts",
     "Sampler",
     "SamplerError",

@@ -2,7 +2,10 @@
 
 >>> from sb3_maml import MAMLTRPO
 >>> model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0)   # the paper's configuration
->>> model.learn(total_timesteps=18_000_000, progress_bar=True)
+>>> model.steps_per_iteration   # 20 tasks x 10 episodes x 150 steps, before and after one inner step
+60000
+
+``model.learn(progress_bar=True)`` then runs the paper's 300 meta-iterations (18M env steps; hours).
 
 Importing the package registers ``MAML-PointNav-v0`` (a fast, MuJoCo-free meta-env) and the ML10 ids.
 """

@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
 from sb3_maml.meta_env import meta_vec_env
+from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -58,11 +59,13 @@ class MetaEvalCallback(BaseCallback):
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
-        if eval_freq < 1 or n_tasks < 1 or adaptation_steps < 1 or episodes_per_step < 1:
-            raise ValueError(
-                "eval_freq, n_tasks, adaptation_steps and episodes_per_step must be >= 1; got "
-                f"{eval_freq}, {n_tasks}, {adaptation_steps}, {episodes_per_step}"
-            )
+        for name, value in (
+            ("eval_freq", eval_freq),
+            ("n_tasks", n_tasks),
+            ("adaptation_steps", adaptation_steps),
+            ("episodes_per_step", episodes_per_step),
+        ):
+            check_int(name, value)
         self.eval_env_spec = eval_env
         self.eval_freq = eval_freq
         self.n_tasks = n_tasks

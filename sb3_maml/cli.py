@@ -15,12 +15,19 @@ import argparse
 import dataclasses
 import logging
 import sys
+import textwrap
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
+FIGURES_EPILOG = "figures of a run directory (each drawn where its data is there):\n" + "\n".join(
+    textwrap.fill(line, 100, initial_indent="  ", subsequent_indent="      ", break_on_hyphens=False)
+    for line in figure_lines()
+)
 
 
 def _number(kind: type, low: float, high: float | None = None, above_low: bool = False) -> Callable[[str], float]:
@@ -44,7 +51,7 @@ def _number(kind: type, low: float, high: float | None = None, above_low: bool =
 
 POSITIVE_INT = _number(int, 1)
 POSITIVE_FLOAT = _number(float, 0.0, above_low=True)
-EPISODE_STEPS = _number(int, 1, 500)
+EPISODE_STEPS = _number(int, 1, MAX_EPISODE_STEPS)
 
 
 def _training_options(parser: argparse.ArgumentParser) -> None:
@@ -69,7 +76,7 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--max-episode-steps",
         type=EPISODE_STEPS,
-        help=f"episode length, 1-500 (paper: {paper.max_episode_steps})",
+        help=f"episode length, 1-{MAX_EPISODE_STEPS} (paper: {paper.max_episode_steps})",
     )
     group.add_argument("--inner-lr", type=POSITIVE_FLOAT, help=f"inner step size (paper: {paper.inner_lr})")
     group.add_argument("--num-inner-steps", type=POSITIVE_INT, help=f"inner steps (paper: {paper.num_inner_steps})")
@@ -162,9 +169,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     reproduce = commands.add_parser(
         "reproduce",
-        help="the paper's whole experiment: train, evaluate, five figures, tables",
-        description="Train with the paper's configuration, evaluate held-out adaptation over 0-3 steps against an "
-        "untrained baseline, and write fig1-fig5, results.json and results.md into --out.",
+        help=f"the paper's whole experiment: train, evaluate, {len(RUN_FIGURES)} figures, tables",
+        description=textwrap.fill(
+            "Train with the paper's configuration, evaluate held-out adaptation over 0-3 steps against an "
+            "untrained baseline, and write the figures below, results.json and results.md into --out.",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _run_directory_options(reproduce, "run directory")
     reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
@@ -173,33 +185,54 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = commands.add_parser(
         "evaluate",
         help="held-out adaptation of a saved model over 0-3 steps, with the untrained baseline",
-        description="Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
-        "architecture; write final_evaluation.json and the figures it allows into --out.",
+        description=textwrap.fill(
+            "Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
+            "architecture; write final_evaluation.json and the figures below that it allows into --out.",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
-    evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
-    evaluate.add_argument("--env", default="ML10-test-v0", help="held-out meta-env id (default ML10-test-v0)")
-    evaluate.add_argument("--adaptation-steps", type=POSITIVE_INT, default=3, help="gradient steps (default 3)")
-    evaluate.add_argument("--episodes", type=POSITIVE_INT, default=10, help="episodes per task and step (default 10)")
-    evaluate.add_argument("--tasks", type=POSITIVE_INT, default=20, help="held-out tasks (default 20)")
-    evaluate.add_argument(
-        "--max-episode-steps",
-        type=EPISODE_STEPS,
-        default=150,
-        help="episode length (default 150, the paper's)",
-    )
-    evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
-    _evaluation_mode_options(evaluate, default=False)
+    _evaluate_options(evaluate)
 
     plot = commands.add_parser(
         "plot",
         help="remake figures and tables from a run directory's logs",
-        description="Remake fig1-fig5, results.json and results.md from the logs in RUN_DIR "
-        "(a finished or an interrupted run).",
+        description=textwrap.fill(
+            "Remake the figures below, results.json and results.md from the logs in RUN_DIR (a finished or an "
+            "interrupted run: a figure whose data is missing is skipped, and results.md says so).",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     plot.add_argument("run_dir", type=Path, help="a directory written by train, reproduce or evaluate")
     _add_study_command(commands)
     return parser
+
+
+def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
+    """``ml10-maml evaluate``'s options; their defaults are the paper configuration's final evaluation."""
+    paper = CONFIGS["paper"]
+    evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
+    evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
+    evaluate.add_argument(
+        "--env", default=paper.eval_env, help=f"held-out meta-env id (default {paper.eval_env}, the paper's)"
+    )
+    for flag, default, what in (
+        ("--adaptation-steps", paper.final_adaptation_steps, "gradient steps"),
+        ("--episodes", paper.eval_episodes, "episodes per task and step"),
+        ("--tasks", paper.final_test_tasks, "held-out tasks"),
+    ):
+        evaluate.add_argument(flag, type=POSITIVE_INT, default=default, help=f"{what} (default {default}, the paper's)")
+    evaluate.add_argument(
+        "--max-episode-steps",
+        type=EPISODE_STEPS,
+        default=paper.max_episode_steps,
+        help=f"episode length, 1-{MAX_EPISODE_STEPS} (default {paper.max_episode_steps}, the paper's)",
+    )
+    evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    _evaluation_mode_options(evaluate, default=paper.deterministic_eval)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -35,6 +35,7 @@ from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.meta_env import episode_limit, meta_vec_env
 from sb3_maml.sampling import Rollouts, VecEnvSampler
+from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -240,11 +241,9 @@ def evaluate_adaptation(
         of the paper's setup) also measures sampled episodes. True costs ``episodes_per_step`` more
         episodes per task and column, minus the last sampled phase.
     """
-    if adaptation_steps < 0 or episodes_per_step < 1 or n_tasks < 1:
-        raise ValueError(
-            f"need adaptation_steps >= 0, episodes_per_step >= 1 and n_tasks >= 1; got {adaptation_steps}, "
-            f"{episodes_per_step}, {n_tasks}"
-        )
+    check_int("adaptation_steps", adaptation_steps, minimum=0)
+    check_int("episodes_per_step", episodes_per_step)
+    check_int("n_tasks", n_tasks)
     n_tasks = len(tasks) if tasks is not None else n_tasks
     vec_env = env if isinstance(env, VecEnv) else meta_vec_env(env, n_tasks)
     check_for_correct_spaces(vec_env, model.observation_space, model.action_space)

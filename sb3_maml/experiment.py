@@ -21,6 +21,7 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
+from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
@@ -34,6 +35,8 @@ from sb3_maml.checkpoints import (
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
+from sb3_maml.reporting.run_figures import lists_figures
+from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
 
@@ -66,11 +69,13 @@ class ExperimentConfig:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if f.type == "int" and (not isinstance(value, int) or value < 1):
-                raise ValueError(f"{f.name} must be an integer >= 1, got {value!r}")
-        if not 1 <= self.max_episode_steps <= 500:
-            raise ValueError(f"max_episode_steps must be between 1 and 500, got {self.max_episode_steps}")
+            if f.type == "int":  # the annotation's text (postponed annotations)
+                check_int(f.name, getattr(self, f.name))
+        if self.max_episode_steps > MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), "
+                f"got {self.max_episode_steps}"
+            )
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
@@ -199,10 +204,11 @@ def final_evaluation(
     return results
 
 
+@lists_figures
 def reproduce(
     out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True, resume: bool = False
 ) -> dict[str, Any]:
-    """The paper's whole experiment: train, evaluate, draw the five figures, write the tables."""
+    """The paper's whole experiment: train, evaluate, draw the figures and write the tables in ``out``."""
     start = time.perf_counter()
     model = train(out, config, seed, progress_bar, resume)
     final_evaluation(model, out, config, seed)

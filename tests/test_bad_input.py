@@ -15,6 +15,7 @@ import ml10_gym
 from sb3_maml import MAMLTRPO
 from sb3_maml.cli import main
 from sb3_maml.evaluation import evaluate_adaptation
+from sb3_maml.experiment import ExperimentConfig
 from tests.sb3_maml.conftest import TINY, point_nav
 
 TABLE = Path(__file__).parents[1] / "docs" / "errors.md"
@@ -83,6 +84,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
     "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
     "study-seeds": (lambda tmp: main(["study", "--out", str(tmp), "--seeds", "1", "1"]), 2, r"repeats \[1\]"),
+    "count": (
+        lambda tmp: ExperimentConfig(iterations=True),
+        ValueError,
+        "iterations must be an integer >= 1, got True",
+    ),
 }
 
 

@@ -1,4 +1,8 @@
-"""The paper's five figures, drawn from a run's logs, and a study's figures over seeds (matplotlib, PNG)."""
+"""The figures of a run, drawn from its logs, and a study's figures over seeds (matplotlib, PNG).
+
+Which of these a run directory gets, and from what data, is listed once, in
+:data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`.
+"""
 
 from __future__ import annotations
 

@@ -26,18 +26,12 @@ import numpy as np
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
-from sb3_maml.reporting import figures
+from sb3_maml.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
 
 logger = logging.getLogger(__name__)
 
-FIGURES = (
-    "fig1_adaptation_gap.png",
-    "fig1_policy_loss.png",
-    "fig2_adaptation_steps.png",
-    "fig3_train_test_success.png",
-    "fig4_train_tasks.png",
-    "fig5_test_tasks.png",
-)
+FIGURES = tuple(figure.file for figure in RUN_FIGURES)
+"""The files of :data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`, in the order they are drawn."""
 TRAIN_SMOOTHING = 10
 """Without a final evaluation, training success is the mean of the last this-many iterations' logs."""
 
@@ -166,71 +160,24 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
     return out
 
 
+@lists_figures
 def make_report(directory: str | Path) -> dict[str, Any]:
-    """Draw the figures and write ``results.json`` and ``results.md`` in ``directory``; return the results."""
+    """Draw the figures and write ``results.json`` and ``results.md`` in ``directory``; return the results.
+
+    A figure whose data the directory does not hold is skipped, and ``results.md`` says what it needs."""
     directory = Path(directory)
     logs = RunLogs.read(directory)
     paper = paper_results()
     ours = final_success(logs)
+    inputs = ReportInputs(logs, ours, paper)
     made, missing = [], []
-
-    def draw(name: str, needs: str, available: bool, draw_it: Any) -> None:
-        if available:
-            made.append(draw_it(directory / name).name)
+    for figure in RUN_FIGURES:
+        if figure.available(inputs):
+            made.append(figure.draw(inputs, directory / figure.file).name)
         else:
-            missing.append(f"{name} (needs {needs})")
-            logger.warning("skipping %s: it needs %s", name, needs)
-
-    draw(
-        "fig1_adaptation_gap.png",
-        "progress.csv",
-        bool(logs.progress),
-        lambda p: figures.adaptation_gap(logs.progress, p),
-    )
-    draw(
-        "fig1_policy_loss.png",
-        "progress.csv",
-        bool(logs.progress),
-        lambda p: figures.policy_loss(logs.progress, p),
-    )
+            missing.append(f"{figure.file} (needs {figure.needs})")
+            logger.warning("skipping %s: it needs %s", figure.file, figure.needs)
     maml_test, baseline_test = logs.result("test", "maml"), logs.result("test", "baseline")
-    draw(
-        "fig2_adaptation_steps.png",
-        "final_evaluation.json (run `ml10-maml evaluate`)",
-        maml_test is not None,
-        lambda p: figures.adaptation_steps(maml_test, baseline_test, p),  # type: ignore[arg-type]
-    )
-    draw(
-        "fig3_train_test_success.png",
-        "progress.csv",
-        bool(logs.progress),
-        lambda p: figures.train_test_success(logs.progress, logs.history, p),
-    )
-    families_train = [f for f in TRAIN_TASKS]
-    draw(
-        "fig4_train_tasks.png",
-        "training logs or a final evaluation",
-        bool(ours["train_families_percent"]),
-        lambda p: figures.family_success(
-            ours["train_families_percent"],
-            paper["train_families_percent"],
-            families_train,
-            "Final success by training family (after adaptation)",
-            p,
-        ),
-    )
-    draw(
-        "fig5_test_tasks.png",
-        "a held-out evaluation",
-        bool(ours["test_families_percent"]),
-        lambda p: figures.family_success(
-            ours["test_families_percent"],
-            paper["test_families_percent"],
-            list(TEST_TASKS),
-            "Final success by held-out family (after adaptation)",
-            p,
-        ),
-    )
     last = logs.progress[-1] if logs.progress else {}
     results = {
         "evaluation": evaluation_protocol(logs, baseline_test),

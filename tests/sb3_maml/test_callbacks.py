@@ -66,6 +66,6 @@ def test_deterministic_evaluations_are_recorded_as_such_when_asked(tmp_path: Pat
 
 
 @pytest.mark.parametrize("kwargs", [{"eval_freq": 0}, {"n_tasks": 0}, {"adaptation_steps": 0}])
-def test_bad_arguments(kwargs: dict) -> None:
-    with pytest.raises(ValueError, match="must be >= 1"):
+def test_callback_refuses_a_count_when_below_one(kwargs: dict) -> None:
+    with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be an integer >= 1, got 0"):
         MetaEvalCallback(point_nav(), **kwargs)

@@ -134,3 +134,23 @@ def test_help_explains_every_option(command: list[str]) -> None:
     for line in out.stdout.splitlines():
         if line.strip().startswith("--") and "  " in line.strip():
             assert line.split("  ", 1)[1].strip(), line  # an option with no explanation
+
+
+def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given() -> None:
+    from sb3_maml.experiment import CONFIGS
+
+    paper = CONFIGS["paper"]
+    args = build_parser().parse_args(["evaluate", "m.zip", "--out", "x"])
+    assert (args.env, args.adaptation_steps, args.episodes, args.tasks, args.max_episode_steps) == (
+        paper.eval_env,
+        paper.final_adaptation_steps,
+        paper.eval_episodes,
+        paper.final_test_tasks,
+        paper.max_episode_steps,
+    )
+    assert args.deterministic_eval is paper.deterministic_eval
+
+
+def test_episode_length_flag_allows_metaworld_limit_when_given_it() -> None:
+    args = build_parser().parse_args(["train", "--out", "x", "--max-episode-steps", str(ml10_gym.MAX_EPISODE_STEPS)])
+    assert _config(args).max_episode_steps == ml10_gym.MAX_EPISODE_STEPS

@@ -133,7 +133,7 @@ def test_real_ml10_family_tiny_budget() -> None:
 
 @pytest.mark.parametrize("kwargs", [{"adaptation_steps": -1}, {"episodes_per_step": 0}, {"n_tasks": 0}])
 def test_bad_arguments(trained: MAMLTRPO, kwargs: dict) -> None:
-    with pytest.raises(ValueError, match="need adaptation_steps"):
+    with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be an integer >= "):
         evaluate_adaptation(trained, point_nav(), **kwargs)
 
 

@@ -210,7 +210,7 @@ class FastSawyerMixin:
         """Metaworld's state, less what the copy must redo: unpickling builds a fresh model from its XML, so
         the first reset runs in full (the model fields it sets), and the snapshot (views into the old data)
         is dropped."""
-        state: dict[str, Any] = super().__getstate__()  # type: ignore[assignment]
+        state: dict[str, Any] = super().__getstate__()  # type: ignore[misc]  # typeshed: object.__getstate__ is 3.11+
         fields = dict(state["state"])
         fields["_reset_snapshot"], fields["_model_set_for_task"] = None, False
         fields.pop("_element_ids", None)

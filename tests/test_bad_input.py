@@ -15,6 +15,7 @@ import ml10_gym
 from sb3_maml import MAMLTRPO, hub
 from sb3_maml.cli import main
 from sb3_maml.evaluation import evaluate_adaptation
+from sb3_maml.experiment import ExperimentConfig
 from tests.sb3_maml.conftest import TINY, point_nav
 
 TABLE = Path(__file__).parents[1] / "docs" / "errors.md"
@@ -100,6 +101,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         "max_restarts must be an integer >= 0, got -1",
     ),
     "ray-not-installed": (lambda tmp: _ray_sampler(without_ray=True), ImportError, r'pip install "ml10-maml\[ray\]"'),
+    "count": (
+        lambda tmp: ExperimentConfig(iterations=True),
+        ValueError,
+        "iterations must be an integer >= 1, got True",
+    ),
 }
 
 

@@ -1,9 +1,10 @@
-"""Sharing models on the Hugging Face Hub, on ``huggingface_hub`` directly (the ``hub`` extra).
+"""Sharing models on the Hugging Face Hub, on ``huggingface_hub`` directly (the ``hub`` extra). With a trained
+``model`` and its run directory (a network and ``hf auth login`` for the last two lines)::
 
->>> from sb3_maml import hub
->>> hub.package(model, "runs/paper", "hub/maml-ml10")      # model.zip, config.json, results.json, video, card
->>> hub.push("hub/maml-ml10", "you/maml-trpo-ml10")
->>> model = hub.load_from_hub("you/maml-trpo-ml10", trust_remote_code=True)
+    from sb3_maml import hub
+    hub.package(model, "runs/paper", "hub/maml-ml10")  # model.zip, config.json, results.json, video, card
+    hub.push("hub/maml-ml10", "you/maml-trpo-ml10")
+    model = hub.load_from_hub("you/maml-trpo-ml10", trust_remote_code=True)
 
 ``huggingface-sb3`` is not used: its 3.0 pins an old hub client and, with SB3 2.9, silently writes no video.
 

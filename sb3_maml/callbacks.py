@@ -12,8 +12,8 @@ from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml.checkpoints import write_json_atomic
-from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
-from sb3_maml.meta_env import meta_vec_env
+from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation, evaluation_sampler, single_env
+from sb3_maml.sampling import Sampler
 from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
@@ -77,12 +77,17 @@ class MetaEvalCallback(BaseCallback):
         self.history_path = Path(history_path) if history_path is not None else None
         self.history: list[dict[str, Any]] = []
         self.best_success = -1.0
-        self._eval_env: VecEnv | None = None
+        self._eval_env: gym.Env | VecEnv | None = None
+        self._sampler: Sampler | None = None
         self._last_evaluated: int | None = None
 
     def _init_callback(self) -> None:
+        """The held-out env (it draws the tasks) and, for an id or an env, a sampler of its copies of the model's
+        kind (worker processes, Ray), kept across evaluations."""
         if self._eval_env is None:
-            self._eval_env = meta_vec_env(self.eval_env_spec, self.n_tasks)
+            self._eval_env = single_env(self.eval_env_spec)
+        if self._sampler is None and not isinstance(self._eval_env, VecEnv):
+            self._sampler = evaluation_sampler(cast("MAMLTRPO", self.model), self._eval_env)
 
     def _on_rollout_start(self) -> None:
         iteration = self.model._n_updates
@@ -95,6 +100,9 @@ class MetaEvalCallback(BaseCallback):
     def _on_training_end(self) -> None:
         if self.model._n_updates != self._last_evaluated:
             self.evaluate(record=False)  # the last dump is past: history only
+        if self._sampler is not None:  # a later learn builds another
+            self._sampler.close()
+            self._sampler = None
 
     def evaluate(self, record: bool = True) -> AdaptationResult:
         """Run one evaluation now, append it to the history, and log it if ``record``."""
@@ -108,6 +116,7 @@ class MetaEvalCallback(BaseCallback):
             self.n_tasks,
             self.seed,
             deterministic=self.deterministic,
+            sampler=self._sampler,
         )
         self._last_evaluated = iteration
         pre, post = result.mean_success(0), result.mean_success(-1)

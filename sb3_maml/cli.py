@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import logging
 import sys
 import textwrap
@@ -21,7 +22,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ml10_gym import MAX_EPISODE_STEPS
-from sb3_maml.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.experiment import CONFIGS, SAMPLERS, ExperimentConfig, Sampling
 from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
@@ -128,6 +129,30 @@ def _evaluation_mode_options(parser: argparse.ArgumentParser | argparse._Argumen
     )
 
 
+def _sampling_options(parser: argparse.ArgumentParser) -> None:
+    """``--sampler``, ``--n-workers``, ``--ray-address``: how meta-batches are collected (never the results)."""
+    group = parser.add_argument_group("sampling (changes speed, never results; allowed with --resume)")
+    group.add_argument(
+        "--sampler",
+        choices=SAMPLERS,
+        default="auto",
+        help="auto: worker processes with more than one worker, else in this process (default); process: worker "
+        "processes; ray: Ray actors on a local Ray or a cluster (needs the 'ray' extra)",
+    )
+    group.add_argument(
+        "--n-workers", type=POSITIVE_INT, help="worker processes or Ray actors (default: the usable cores)"
+    )
+    group.add_argument(
+        "--ray-address",
+        help="with --sampler ray: 'auto' joins the cluster `ray start` runs here, 'ray://host:port' a remote one; "
+        "default: start a local Ray",
+    )
+
+
+def _sampling(args: argparse.Namespace) -> Sampling:
+    return Sampling(args.sampler, args.n_workers, args.ray_address)
+
+
 def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", type=Path, help=what)
@@ -167,6 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _run_directory_options(train, "run directory (logs, checkpoints, model.zip)")
     _training_options(train)
+    _sampling_options(train)
 
     reproduce = commands.add_parser(
         "reproduce",
@@ -182,6 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     _run_directory_options(reproduce, "run directory")
     reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
     _training_options(reproduce)
+    _sampling_options(reproduce)
     _video_options_of_reproduce(reproduce)
 
     evaluate = commands.add_parser(
@@ -196,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _evaluate_options(evaluate)
+    _sampling_options(evaluate)
 
     plot = commands.add_parser(
         "plot",
@@ -324,11 +352,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 out = args.resume
             else:
                 config, seed, out = _config(args), args.seed, args.out
+            progress, sampling = not args.no_progress_bar, _sampling(args)
             if args.command == "train":
-                experiment.train(out, config, seed, progress_bar=not args.no_progress_bar, resume=resume)
+                experiment.train(out, config, seed, progress_bar=progress, resume=resume, sampling=sampling)
             else:
                 experiment.reproduce(
-                    out, config, seed, progress_bar=not args.no_progress_bar, resume=resume, video=not args.no_video
+                    out, config, seed, progress, resume=resume, video=not args.no_video, sampling=sampling
                 )
     except (FileNotFoundError, ValueError, TypeError, ImportError, RuntimeError) as error:
         log.error("%s", error)
@@ -344,6 +373,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     if not args.model.is_file():
         raise FileNotFoundError(f"no model file at {args.model}")
     model = MAMLTRPO.load(args.model)
+    _sampling(args).apply(model)
     config = dataclasses.replace(
         CONFIGS["paper"],
         eval_env=args.env,
@@ -419,6 +449,7 @@ def _add_study_command(commands: argparse._SubParsersAction) -> None:
         "--bootstrap-seed", type=int, default=DEFAULT_SEED, help=f"seed of the bootstrap (default {DEFAULT_SEED})"
     )
     _training_options(study)
+    _sampling_options(study)
     study.set_defaults(seed=None)  # a study takes --seeds; --seed is refused in _study
     for action in study._actions:
         if action.dest == "seed":
@@ -456,15 +487,17 @@ def _study(args: argparse.Namespace) -> None:
     else:
         config, out = _config(args), args.out
         seeds = args.seeds or list(SMOKE_STUDY_SEEDS if args.smoke else DEFAULT_STUDY_SEEDS)
-    if getattr(config, "sampler", None) == "ray":
+    sampling = _sampling(args)
+    if sampling.backend == "ray":
         # The hook for side-by-side seeds is study.run_study's executor; until a Ray executor exists the
-        # seeds run one after another (each one's sampling still on Ray).
+        # seeds run one after another (each one's sampling on Ray).
         log.info("--sampler ray: seeds run one after another; each seed samples on Ray")
     study.run_study(
         out,
         seeds,
         config,
         progress_bar=not args.no_progress_bar,
+        executor=functools.partial(study.run_sequentially, sampling=sampling),
         reps=args.bootstrap_reps,
         bootstrap_seed=args.bootstrap_seed,
     )

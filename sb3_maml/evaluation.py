@@ -29,12 +29,12 @@ import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import check_for_correct_spaces
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
-from sb3_maml.meta_env import episode_limit, meta_vec_env
-from sb3_maml.sampling import Rollouts, VecEnvSampler
+from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
+from sb3_maml.sampling import Rollouts, Sampler, VecEnvSampler, make_sampler
 from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
@@ -138,12 +138,36 @@ def preserved_global_rngs() -> Iterator[None]:
             np.random.set_state(np_state)  # noqa: NPY002
 
 
-def sample_eval_tasks(env: VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
-    """``n_tasks`` tasks from the first sub-env, reproducibly for a seed."""
+def sample_eval_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
+    """``n_tasks`` tasks from the env (a VecEnv's first sub-env), reproducibly for a seed."""
+    if isinstance(env, VecEnv):
+        if seed is not None:
+            env.seed(seed)
+            env.reset()  # applies the seed to the sub-envs' np_random
+        return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
     if seed is not None:
-        env.seed(seed)
-        env.reset()  # applies the seed to the sub-envs' np_random
-    return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
+        env.reset(seed=seed)  # what the VecEnv's seed and reset do to its first sub-env
+    return list(env.unwrapped.sample_tasks(n_tasks))  # type: ignore[attr-defined]
+
+
+def single_env(env: gym.Env | VecEnv | str) -> gym.Env | VecEnv:
+    """An id made into an env, a one-env DummyVecEnv unwrapped to its env; other VecEnvs as they are.
+
+    :raises TypeError: if it is not a meta-env.
+    """
+    if isinstance(env, str):
+        env = gym.make(env)
+    if isinstance(env, DummyVecEnv) and env.num_envs == 1:
+        env = env.envs[0]
+    check_meta_vec_env(env)
+    return env
+
+
+def evaluation_sampler(model: MAMLTRPO, env: gym.Env) -> Sampler:
+    """A sampler of copies of ``env`` of the kind the model trains with (its ``sampler_class``, else worker
+    processes for ``n_workers`` > 1): evaluations are distributed as training is, with the same results."""
+    factory = env_factory(env)
+    return make_sampler(factory, model.policy, model.n_workers, model.sampler_class, model.sampler_kwargs)
 
 
 def phase_seed(seed: int, step: int) -> int:
@@ -164,13 +188,15 @@ def adaptation_rollouts(
     n_steps: int | None = None,
     seed: int | None = None,
     deterministic: bool = False,
+    sampler: Sampler | None = None,
 ) -> tuple[list[Rollouts], Params]:
     """Adapt ``model`` to ``tasks`` as in training, without training: collect, step, collect again, ...
 
     Nothing is counted in ``num_timesteps`` and no callback runs: this is for evaluation.
 
     :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
-    :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env.
+    :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env. An id or an
+        env is stepped by a sampler of the model's kind (:func:`evaluation_sampler`), a VecEnv in this process.
     :param num_steps: inner steps (default the model's ``num_inner_steps``).
     :param n_steps: steps per task and phase (default: the model's ``n_steps``).
     :param seed: seed of the envs' resets and the action noise (phase k uses :func:`phase_seed`);
@@ -180,13 +206,33 @@ def adaptation_rollouts(
         on sampled episodes, collected besides (a policy gradient needs sampled actions).
     :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them; sampled, or
         deterministic with ``deterministic``), and the final adapted parameters, batched over the tasks.
+    :param sampler: collect with this sampler (e.g. one kept across evaluations); ``env`` is then ignored.
     """
+    if sampler is not None:
+        return _adaptation_rollouts(model, sampler, tasks, num_steps, n_steps, seed, deterministic)
     if env is None:
-        sampler = model.sampler
-    else:
-        vec_env = meta_vec_env(env, len(tasks))
-        check_for_correct_spaces(vec_env, model.observation_space, model.action_space)  # before any step
-        sampler = VecEnvSampler(vec_env, model.policy)
+        return _adaptation_rollouts(model, model.sampler, tasks, num_steps, n_steps, seed, deterministic)
+    target = single_env(env)
+    check_for_correct_spaces(target, model.observation_space, model.action_space)  # before any step
+    if isinstance(target, VecEnv):
+        vec_sampler = VecEnvSampler(meta_vec_env(target, len(tasks)), model.policy)
+        return _adaptation_rollouts(model, vec_sampler, tasks, num_steps, n_steps, seed, deterministic)
+    own = evaluation_sampler(model, target)
+    try:
+        return _adaptation_rollouts(model, own, tasks, num_steps, n_steps, seed, deterministic)
+    finally:
+        own.close()
+
+
+def _adaptation_rollouts(
+    model: MAMLTRPO,
+    sampler: Sampler,
+    tasks: Sequence[Any],
+    num_steps: int | None,
+    n_steps: int | None,
+    seed: int | None,
+    deterministic: bool,
+) -> tuple[list[Rollouts], Params]:
     params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
     steps = n_steps or model.n_steps
     base = model._phase_seed() if seed is None else seed
@@ -222,14 +268,17 @@ def evaluate_adaptation(
     seed: int | None = 0,
     tasks: Sequence[Any] | None = None,
     deterministic: bool = False,
+    sampler: Sampler | None = None,
 ) -> AdaptationResult:
     """Adapt ``model`` to ``n_tasks`` tasks of ``env`` for 0..``adaptation_steps`` inner steps.
 
     Deterministic for a seed (tasks, env resets and action sampling); training's global RNGs are left as
     they were. The model's inner step (``inner_lr``, baseline, normalisation) is used unchanged.
 
-    :param env: a meta-env id, env or VecEnv (for repeated evaluations, pass a VecEnv built once with
-        ``meta_vec_env`` to avoid rebuilding the envs).
+    :param env: a meta-env id, env or VecEnv. An id or an env draws the tasks in this process and is stepped by a
+        sampler of the model's kind (worker processes, Ray: :func:`evaluation_sampler`), a VecEnv in this process.
+    :param sampler: for repeated evaluations, a sampler of copies of ``env`` kept across them
+        (``evaluation_sampler(model, env)``; :class:`~sb3_maml.callbacks.MetaEvalCallback` keeps one).
     :param episodes_per_step: episodes per task collected before each inner step and after the last; the
         steps per phase are this times the env's ``max_episode_steps``.
     :param tasks: evaluate these tasks instead of sampling ``n_tasks``.
@@ -245,19 +294,20 @@ def evaluate_adaptation(
     check_int("episodes_per_step", episodes_per_step)
     check_int("n_tasks", n_tasks)
     n_tasks = len(tasks) if tasks is not None else n_tasks
-    vec_env = env if isinstance(env, VecEnv) else meta_vec_env(env, n_tasks)
-    check_for_correct_spaces(vec_env, model.observation_space, model.action_space)
-    n_steps = episodes_per_step * episode_limit(vec_env)
+    target = single_env(env)
+    check_for_correct_spaces(target, model.observation_space, model.action_space)
+    n_steps = episodes_per_step * episode_limit(target)
     with preserved_global_rngs():  # envs of users' may draw from the global generators
-        chosen = list(tasks) if tasks is not None else sample_eval_tasks(vec_env, n_tasks, seed)
+        chosen = list(tasks) if tasks is not None else sample_eval_tasks(target, n_tasks, seed)
         phases, _ = adaptation_rollouts(
             model,
             chosen,
-            env=vec_env,
+            env=target,
             num_steps=adaptation_steps,
             n_steps=n_steps,
             seed=seed,
             deterministic=deterministic,
+            sampler=sampler,
         )
     returns = np.array([[np.mean(r) for r in phase.episode_returns] for phase in phases]).T
     success = np.array([[np.mean(s) for s in phase.episode_successes] for phase in phases]).T

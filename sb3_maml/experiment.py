@@ -36,6 +36,7 @@ from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.run_figures import lists_figures
+from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
 from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
@@ -89,6 +90,50 @@ class ExperimentConfig:
         }
 
 
+SAMPLERS = ("auto", "process", "ray")
+"""Sampling backends of ``--sampler``: ``auto`` (worker processes with more than one worker, else in-process),
+``process`` (worker processes, also with one) and ``ray`` (:class:`~sb3_maml.sampling.RaySampler`)."""
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """How a run collects its meta-batches. It never changes a run's results (every backend gives the same
+    rollouts for a seed), so it is not part of :class:`ExperimentConfig` and may change on a resume.
+
+    :param backend: one of :data:`SAMPLERS`.
+    :param n_workers: worker processes or Ray actors (default: the usable cores).
+    :param ray_address: with ``backend="ray"``: None starts a local Ray, ``"auto"`` or ``"ray://host:port"`` joins
+        a cluster.
+    """
+
+    backend: str = "auto"
+    n_workers: int | None = None
+    ray_address: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.backend not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {', '.join(SAMPLERS)}, got {self.backend!r}")
+        if self.n_workers is not None:
+            check_int("n_workers", self.n_workers)
+        if self.ray_address is not None and self.backend != "ray":
+            raise ValueError(f"a Ray address is for the ray sampler; got --ray-address with {self.backend!r}")
+
+    def model_kwargs(self) -> dict[str, Any]:
+        """The ``MAMLTRPO`` arguments that select this backend."""
+        kwargs: dict[str, Any] = {"n_workers": self.n_workers, "sampler_class": None, "sampler_kwargs": None}
+        if self.backend == "process":
+            kwargs["sampler_class"] = ProcessSampler
+        elif self.backend == "ray":
+            kwargs["sampler_class"], kwargs["sampler_kwargs"] = RaySampler, {"address": self.ray_address}
+        return kwargs
+
+    def apply(self, model: MAMLTRPO) -> None:
+        """Make a loaded model sample this way (before its sampler is built)."""
+        kwargs = self.model_kwargs()
+        model.n_workers = usable_cores() if kwargs["n_workers"] is None else kwargs["n_workers"]
+        model.sampler_class, model.sampler_kwargs = kwargs["sampler_class"], kwargs["sampler_kwargs"] or {}
+
+
 CONFIGS: dict[str, ExperimentConfig] = {
     "paper": ExperimentConfig(),
     # The same pipeline on a budget of a few minutes on 2 cores: every family, tiny episodes.
@@ -113,12 +158,18 @@ def _versions() -> dict[str, str]:
 
 
 def train(
-    out: Path, config: ExperimentConfig, seed: int = 0, progress_bar: bool = True, resume: bool = False
+    out: Path,
+    config: ExperimentConfig,
+    seed: int = 0,
+    progress_bar: bool = True,
+    resume: bool = False,
+    sampling: Sampling = Sampling(),  # frozen: safe as a default
 ) -> MAMLTRPO:
     """Meta-train with held-out evaluations every ``eval_freq`` iterations; logs and checkpoints go to ``out``.
 
     With ``resume``, continue ``out`` from its newest checkpoint (with the configuration and seed it was
-    started with): the result is the same as that of an uninterrupted run.
+    started with): the result is the same as that of an uninterrupted run. ``sampling`` chooses the backend
+    (recorded in config.json; a resume may use another).
     """
     # One thread outside the outer step: small networks gain nothing from more, and a fixed count keeps
     # float reductions, hence results, the same on every machine and across a resume.
@@ -128,6 +179,7 @@ def train(
     if resume:
         checkpoint = newest_checkpoint(out / "checkpoints")
         model = MAMLTRPO.load(checkpoint, env=env)
+        sampling.apply(model)
         done = model._n_updates
         history = truncated_history(history_path, done)
         formats = [
@@ -140,9 +192,15 @@ def train(
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(
             out / "config.json",
-            {"config": dataclasses.asdict(config), "seed": seed, "versions": _versions(), "started": time.ctime()},
+            {
+                "config": dataclasses.asdict(config),
+                "seed": seed,
+                "sampling": dataclasses.asdict(sampling),
+                "versions": _versions(),
+                "started": time.ctime(),
+            },
         )
-        model = MAMLTRPO("MlpPolicy", env, seed=seed, **config.model_kwargs())
+        model = MAMLTRPO("MlpPolicy", env, seed=seed, **config.model_kwargs(), **sampling.model_kwargs())
         model.set_logger(configure(str(out), ["csv", "tensorboard"]))
         history = []
     evaluations = MetaEvalCallback(
@@ -212,6 +270,7 @@ def reproduce(
     progress_bar: bool = True,
     resume: bool = False,
     video: bool = True,
+    sampling: Sampling = Sampling(),  # frozen: safe as a default
 ) -> dict[str, Any]:
     """The paper's whole experiment: train, evaluate, draw the figures and write the tables in ``out``.
 
@@ -219,7 +278,7 @@ def reproduce(
     (:func:`adaptation_videos`).
     """
     start = time.perf_counter()
-    model = train(out, config, seed, progress_bar, resume)
+    model = train(out, config, seed, progress_bar, resume, sampling)
     final_evaluation(model, out, config, seed)
     if video:
         adaptation_videos(model, out, config, seed)

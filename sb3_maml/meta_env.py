@@ -86,13 +86,16 @@ def check_meta_vec_env(env: gym.Env | VecEnv) -> None:
         check_meta_env(env)
 
 
-def episode_limit(env: VecEnv) -> int:
-    """The ``max_episode_steps`` of the sub-envs' TimeLimit.
+def episode_limit(env: gym.Env | VecEnv) -> int:
+    """The ``max_episode_steps`` of the env's TimeLimit (a VecEnv's: its first sub-env's).
 
     :raises ValueError: if the env has none, saying to pass ``n_steps``.
     """
     try:
-        limit = env.get_attr("_max_episode_steps", indices=[0])[0]
+        if isinstance(env, VecEnv):
+            limit = env.get_attr("_max_episode_steps", indices=[0])[0]
+        else:
+            limit = env.get_wrapper_attr("_max_episode_steps")
     except AttributeError:
         limit = None
     if not isinstance(limit, int) or limit < 1:

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
-from sb3_maml.experiment import ExperimentConfig, load_run, reproduce
+from sb3_maml.experiment import ExperimentConfig, Sampling, load_run, reproduce
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.reporting.study_report import aggregate, is_finished, seed_directory
@@ -103,8 +103,14 @@ def plan(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> list[Seed
     return jobs
 
 
-def run_sequentially(jobs: Sequence[SeedJob], config: ExperimentConfig, progress_bar: bool) -> None:
-    """Run the seeds one after another: finished ones are kept, interrupted ones resumed, new ones started."""
+def run_sequentially(
+    jobs: Sequence[SeedJob],
+    config: ExperimentConfig,
+    progress_bar: bool,
+    sampling: Sampling = Sampling(),  # noqa: B008  # frozen: safe as a default
+) -> None:
+    """Run the seeds one after another: finished ones are kept, interrupted ones resumed, new ones started,
+    each sampling as ``sampling`` says."""
     for job in jobs:
         if job.state == "finished":
             logger.info("seed %d: finished, kept (%s)", job.seed, job.directory)
@@ -117,7 +123,8 @@ def run_sequentially(jobs: Sequence[SeedJob], config: ExperimentConfig, progress
         logger.info(
             "seed %d: %s in %s", job.seed, "resuming" if job.state == "interrupted" else "starting", job.directory
         )
-        reproduce(job.directory, config, job.seed, progress_bar=progress_bar, resume=job.state == "interrupted")
+        resume = job.state == "interrupted"
+        reproduce(job.directory, config, job.seed, progress_bar=progress_bar, resume=resume, sampling=sampling)
 
 
 def _check_seeds(seeds: Sequence[int]) -> list[int]:

@@ -76,6 +76,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     "corrupted-model": (lambda tmp: MAMLTRPO.load(corrupted(tmp)), ValueError, "model.zip.*truncated or corrupted"),
     "cli-flag": (lambda tmp: _parse(["train", "--out", str(tmp), "--inner-lr", "-1"]), 2, "must be > 0.0"),
     "resume-without-checkpoint": (lambda tmp: main(["train", "--resume", str(tmp)]), 2, "not a run directory"),
+    "sampler-option": (
+        lambda tmp: main(["train", "--out", str(tmp), "--ray-address", "auto"]),
+        2,
+        "a Ray address is for the ray sampler",
+    ),
     "evaluate-other-space": (
         lambda tmp: main(["evaluate", str(saved_point_nav_model(tmp)), "--out", str(tmp / "e"), "--tasks", "1"]),
         2,

@@ -37,15 +37,7 @@ from sb3_maml.maml_trpo.hyperparameters import (
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.meta_env import check_meta_vec_env, check_waves, env_factory, episode_limit
-from sb3_maml.sampling import (
-    LocalSampler,
-    ProcessSampler,
-    Rollouts,
-    Sampler,
-    StopCollection,
-    VecEnvSampler,
-    usable_cores,
-)
+from sb3_maml.sampling import Rollouts, Sampler, StopCollection, VecEnvSampler, make_sampler, usable_cores
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
@@ -251,9 +243,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
             assert self.env is not None, "the model has no env; pass one to load() or set_env()"
             dummy = isinstance(self.env, DummyVecEnv)
             if self.sampler_class is not None or (dummy and (self.n_workers > 1 or self.env.num_envs == 1)):
-                sampler_class = self.sampler_class or (ProcessSampler if self.n_workers > 1 else LocalSampler)
-                self._sampler = sampler_class(  # type: ignore[call-arg]
-                    self._env_factory(), self.policy, self.n_workers, **self.sampler_kwargs
+                self._sampler = make_sampler(
+                    self._env_factory(), self.policy, self.n_workers, self.sampler_class, self.sampler_kwargs
                 )
             else:
                 self._sampler = VecEnvSampler(self.env, self.policy)

@@ -2,6 +2,7 @@
 (:class:`RaySampler` imports Ray only when it is built)."""
 
 from sb3_maml.sampling.base import Rollouts, Sampler, StepHook, StopCollection
+from sb3_maml.sampling.choice import make_sampler
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
 from sb3_maml.sampling.ray import RaySampler
 from sb3_maml.sampling.workers import ProcessSampler, SamplerError, usable_cores
@@ -16,5 +17,6 @@ __all__ = [
     "StepHook",
     "StopCollection",
     "VecEnvSampler",
+    "make_sampler",
     "usable_cores",
 ]

@@ -154,3 +154,17 @@ def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given()
 def test_episode_length_flag_allows_metaworld_limit_when_given_it() -> None:
     args = build_parser().parse_args(["train", "--out", "x", "--max-episode-steps", str(ml10_gym.MAX_EPISODE_STEPS)])
     assert _config(args).max_episode_steps == ml10_gym.MAX_EPISODE_STEPS
+
+
+def test_the_sampler_options_are_recorded_and_refused_when_they_do_not_fit(tmp_path: Path) -> None:
+    from sb3_maml.cli import main
+
+    out = tmp_path / "run"
+    argv = ["train", "--out", str(out), "--config", "smoke", "--iterations", "1", "--no-progress-bar"]
+    assert main([*argv, "--sampler", "process", "--n-workers", "1"]) == 0
+    assert json.loads((out / "config.json").read_text())["sampling"] == {
+        "backend": "process",
+        "n_workers": 1,
+        "ray_address": None,
+    }
+    assert main(["train", "--out", str(tmp_path / "b"), "--ray-address", "auto"]) == 2  # an address needs ray

@@ -140,3 +140,27 @@ def test_bad_arguments(trained: MAMLTRPO, kwargs: dict) -> None:
 def test_env_without_protocol_is_refused(trained: MAMLTRPO) -> None:
     with pytest.raises(TypeError, match="sample_tasks"):
         evaluate_adaptation(trained, "Pendulum-v1")
+
+
+def test_an_evaluation_in_worker_processes_gives_the_in_process_numbers(trained: MAMLTRPO) -> None:
+    from sb3_maml.evaluation import evaluation_sampler
+    from sb3_maml.meta_env import meta_vec_env
+    from sb3_maml.sampling import ProcessSampler
+
+    kwargs = {"adaptation_steps": 2, "episodes_per_step": 2, "n_tasks": 4, "seed": 5}
+    in_process = evaluate_adaptation(trained, meta_vec_env(point_nav(), 4), **kwargs)  # a VecEnv: this process
+    trained.n_workers = 2
+    try:
+        env = point_nav()
+        sampler = evaluation_sampler(trained, env)
+        assert isinstance(sampler, ProcessSampler)
+        distributed = evaluate_adaptation(trained, env, sampler=sampler, **kwargs)
+        assert sampler.pids[0] is not None  # the workers stepped it
+        sampler.close()
+        by_id = evaluate_adaptation(trained, "MAML-PointNav-v0", **{**kwargs, "n_tasks": 4})  # its own sampler
+    finally:
+        trained.n_workers = 1
+    np.testing.assert_array_equal(distributed.returns, in_process.returns)
+    np.testing.assert_array_equal(distributed.success, in_process.success)
+    assert distributed.task_names == in_process.task_names
+    assert by_id.returns.shape == in_process.returns.shape

@@ -16,10 +16,8 @@ steps, and only complete episodes counted.
 
 from __future__ import annotations
 
-import contextlib
 import io
-import random
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -33,8 +31,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
+from sb3_maml.global_state import preserved_global_rngs
 from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
 from sb3_maml.sampling import Rollouts, Sampler, VecEnvSampler, make_sampler
+from sb3_maml.task_stream import seeded_source
 from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
@@ -126,18 +126,6 @@ class AdaptationResult:
         )
 
 
-@contextlib.contextmanager
-def preserved_global_rngs() -> Iterator[None]:
-    """Run a block without disturbing the global RNGs training draws from (torch, numpy, random)."""
-    py_state, np_state = random.getstate(), np.random.get_state()  # noqa: NPY002  # the legacy global is what SB3 seeds
-    with th.random.fork_rng(devices=[]):
-        try:
-            yield
-        finally:
-            random.setstate(py_state)
-            np.random.set_state(np_state)  # noqa: NPY002
-
-
 def sample_eval_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
     """``n_tasks`` tasks from the env (a VecEnv's first sub-env), reproducibly for a seed."""
     if isinstance(env, VecEnv):
@@ -145,9 +133,7 @@ def sample_eval_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int | None) -> 
             env.seed(seed)
             env.reset()  # applies the seed to the sub-envs' np_random
         return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
-    if seed is not None:
-        env.reset(seed=seed)  # what the VecEnv's seed and reset do to its first sub-env
-    return list(env.unwrapped.sample_tasks(n_tasks))  # type: ignore[attr-defined]
+    return list(seeded_source(env, seed).sample_tasks(n_tasks))  # the VecEnv's seed and reset, on one env
 
 
 def single_env(env: gym.Env | VecEnv | str) -> gym.Env | VecEnv:
@@ -235,7 +221,7 @@ def _adaptation_rollouts(
 ) -> tuple[list[Rollouts], Params]:
     params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
     steps = n_steps or model.n_steps
-    base = model._phase_seed() if seed is None else seed
+    base = model._task_stream.phase_seed() if seed is None else seed
     last = model.num_inner_steps if num_steps is None else num_steps
     reported: list[Rollouts] = []
     sampled: Rollouts | None = None

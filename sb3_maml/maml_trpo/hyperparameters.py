@@ -1,14 +1,10 @@
-"""MAMLTRPO's argument checks (run before anything is built, saying what is allowed) and its RNG helpers."""
+"""MAMLTRPO's argument checks: run before anything is built, saying what is allowed."""
 
 from __future__ import annotations
 
-import contextlib
-import random
-from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
-import torch as th
 
 
 def check_hyperparameters(args: dict[str, Any]) -> None:
@@ -55,30 +51,3 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
         raise ValueError(f"n_workers must be None (all usable cores) or an integer >= 1, got {args['n_workers']!r}")
     if args["use_sde"]:
         raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Run a block with ``n`` torch intra-op threads, then restore the previous number."""
-    previous = th.get_num_threads()
-    th.set_num_threads(n)
-    try:
-        yield
-    finally:
-        th.set_num_threads(previous)
-
-
-def capture_rng_states() -> dict[str, Any]:
-    """The states of the global generators SB3 seeds: torch, numpy's legacy global and Python's ``random``."""
-    return {
-        "torch": th.get_rng_state(),
-        "numpy": np.random.get_state(),  # noqa: NPY002  # the legacy global is what SB3 seeds
-        "python": random.getstate(),
-    }
-
-
-def restore_rng_states(states: dict[str, Any]) -> None:
-    """Put the global generators back as :func:`capture_rng_states` found them."""
-    th.set_rng_state(states["torch"])
-    np.random.set_state(states["numpy"])  # noqa: NPY002
-    random.setstate(states["python"])

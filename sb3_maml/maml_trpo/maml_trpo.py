@@ -28,16 +28,13 @@ from sb3_maml import adaptation, evaluation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
 from sb3_maml.callbacks import MetaProgressBarCallback
-from sb3_maml.maml_trpo.hyperparameters import (
-    capture_rng_states,
-    check_hyperparameters,
-    restore_rng_states,
-    torch_threads,
-)
+from sb3_maml.global_state import capture_rng_states, restore_rng_states, torch_threads
+from sb3_maml.maml_trpo.hyperparameters import check_hyperparameters
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.meta_env import check_meta_vec_env, check_waves, env_factory, episode_limit
 from sb3_maml.sampling import Rollouts, Sampler, StopCollection, VecEnvSampler, make_sampler, usable_cores
+from sb3_maml.task_stream import TaskStream
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
@@ -223,10 +220,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
         adaptation.check_policy(self.policy)
         self._actor_names = adaptation.actor_parameter_names(self.policy)
         self._adapted_names = [n for n in self._actor_names if self.adapt_log_std or n != "log_std"]
-        if getattr(self, "_sampling_rng", None) is None:  # a loaded model keeps its stream
-            self._sampling_rng = np.random.default_rng(self.seed)
+        if getattr(self, "_task_stream", None) is None:  # a loaded model keeps its stream
+            self._task_stream = TaskStream(self.seed)
         self._sampler: Sampler | None = None  # built on first use: worker processes start then
-        self._task_source: Any = None  # the unwrapped env sample_tasks draws from, built on first use
 
     @property
     def sampler(self) -> Sampler:
@@ -263,6 +259,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
             )
         return functools.partial(gym.make, spec)
 
+    def _fresh_env(self) -> gym.Env:
+        return self._env_factory()()
+
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; the sampler of the previous env is closed (a new one is built on first use)."""
         check_meta_vec_env(env)
@@ -270,20 +269,16 @@ class MAMLTRPO(OnPolicyAlgorithm):
         check_waves(self.env, self.meta_batch_size)  # type: ignore[arg-type]
         if self._sampler is not None:
             self._sampler.close()
-        self._sampler, self._task_source = None, None
-
-    def _phase_seed(self) -> int:
-        return int(self._sampling_rng.integers(2**31 - 2**20))
+        self._sampler = None
+        self._task_stream.forget_source()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_sampler", "_phases", "_task_source", "_progress_bar"]
+        return [*super()._excluded_save_params(), "_sampler", "_phases", "_progress_bar"]
 
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
         """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
         exactly as the saved one would have (torch, numpy and Python's generators, the task stream)."""
         self._rng_states = capture_rng_states()
-        if self._task_source is not None:
-            self._task_source_state = self._task_source.np_random.bit_generator.state
         try:
             super().save(path, exclude, include)
         finally:
@@ -324,23 +319,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     # -- sampling ----------------------------------------------------------------------------------------
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
-        """Draw tasks from the training env's task distribution.
-
-        They come from a copy of the training env that is never stepped, seeded once with the model's seed,
-        so the tasks do not depend on how (or by which sampler) the envs are reset. For a VecEnv that is not a
-        DummyVecEnv, the first sub-env's ``sample_tasks`` is used.
-        """
+        """Draw tasks from the training env's task distribution (:class:`~sb3_maml.task_stream.TaskStream`:
+        a copy of the env that is never stepped, seeded once with the model's seed). For a VecEnv that is not a
+        DummyVecEnv, the first sub-env's ``sample_tasks`` is used."""
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
         n_tasks = n_tasks or self.meta_batch_size
-        if self._task_source is None and isinstance(self.env, DummyVecEnv):
-            source = self._env_factory()()
-            source.reset(seed=self.seed)
-            self._task_source = source.unwrapped
-            saved = getattr(self, "_task_source_state", None)
-            if saved is not None:  # a loaded model continues its task stream
-                self._task_source.np_random.bit_generator.state = saved
-        if self._task_source is not None:
-            return list(self._task_source.sample_tasks(n_tasks))
+        if isinstance(self.env, DummyVecEnv):
+            return self._task_stream.tasks(n_tasks, self._fresh_env)
         return self.env.env_method("sample_tasks", n_tasks, indices=[0])[0]
 
     def collect_rollouts(
@@ -361,7 +346,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 params = adaptation.batch_parameters(theta, len(tasks))
             try:
                 rollouts = self.sampler.collect(
-                    tasks, params, n_rollout_steps, self._step_hook(callback), self._phase_seed()
+                    tasks, params, n_rollout_steps, self._step_hook(callback), self._task_stream.phase_seed()
                 )
             except StopCollection:
                 return False

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maml.evaluation import preserved_global_rngs
+from sb3_maml.global_state import preserved_global_rngs
 
 CONFIDENCE = 0.95
 DEFAULT_REPS = 2000

@@ -1,0 +1,64 @@
+"""Where a run's tasks and phase seeds come from: one object that owns both streams and saves with the model.
+
+Tasks are drawn from a meta-env that is never stepped, reset once with the seed (:func:`seeded_source`), so they
+do not depend on how, or by which sampler, the envs that run them are stepped; evaluations draw theirs the same
+way from the held-out env. Phase seeds (each phase's env resets and action noise) come from
+``numpy.random.default_rng(seed)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+PHASE_SEEDS = 2**31 - 2**20
+"""Phase seeds are drawn below this, so that ``seed + task index`` stays a valid 32-bit seed."""
+
+
+def seeded_source(env: gym.Env, seed: int | None) -> Any:
+    """``env``'s unwrapped meta-env, reset with ``seed`` first (if given): ``sample_tasks`` then draws
+    reproducibly from its ``np_random``."""
+    if seed is not None:
+        env.reset(seed=seed)
+    return env.unwrapped
+
+
+class TaskStream:
+    """The training tasks and phase seeds of a model, reproducible from ``seed`` and continued across save/load.
+
+    :param seed: the model's seed (None: unseeded).
+    """
+
+    def __init__(self, seed: int | None) -> None:
+        self.seed = seed
+        self._phase_seeds = np.random.default_rng(seed)
+        self._source: Any = None
+        self._source_state: dict[str, Any] | None = None  # the source's generator state, kept when pickled
+
+    def tasks(self, n_tasks: int, make_source: Callable[[], gym.Env]) -> list[Any]:
+        """``n_tasks`` tasks from the source env, built with ``make_source`` on first use."""
+        if self._source is None:
+            self._source = seeded_source(make_source(), self.seed)
+            if self._source_state is not None:  # a loaded model continues its stream
+                self._source.np_random.bit_generator.state = self._source_state
+        return list(self._source.sample_tasks(n_tasks))
+
+    def phase_seed(self) -> int:
+        """The seed of the next phase's resets and action noise."""
+        return int(self._phase_seeds.integers(PHASE_SEEDS))
+
+    def forget_source(self) -> None:
+        """Drop the source env (a new training env was set); the task stream goes on from where it was."""
+        if self._source is not None:
+            self._source_state = self._source.np_random.bit_generator.state
+        self._source = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        if self._source is not None:
+            state["_source_state"] = self._source.np_random.bit_generator.state
+        state["_source"] = None
+        return state

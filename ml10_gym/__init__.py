@@ -16,7 +16,13 @@ The meta-env protocol is in :mod:`ml10_gym.protocol`.
 
 from gymnasium.envs.registration import WrapperSpec, register
 
-from ml10_gym.env import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, REWARD_FUNCTION_VERSIONS, ML10MetaEnv
+from ml10_gym.env import (
+    DEFAULT_EPISODE_STEPS,
+    MAX_EPISODE_STEPS,
+    REWARD_FUNCTION_VERSIONS,
+    ML10MetaEnv,
+    check_episode_limit,
+)
 from ml10_gym.protocol import META_ENV_METHODS, MetaEnv, check_meta_env, missing_meta_env_methods
 from ml10_gym.tasks import (
     ALL_TASKS,
@@ -36,6 +42,7 @@ __all__ = [
     "DEFAULT_EPISODE_STEPS",
     "MAX_EPISODE_STEPS",
     "META_ENV_METHODS",
+    "REGISTRATIONS",
     "REWARD_FUNCTION_VERSIONS",
     "TEST_TASKS",
     "TRAIN_TASKS",
@@ -43,6 +50,7 @@ __all__ = [
     "ML10Task",
     "MetaEnv",
     "all_tasks",
+    "check_episode_limit",
     "check_meta_env",
     "env_ids",
     "get_task",
@@ -58,149 +66,25 @@ _EPISODE_SUCCESS = (WrapperSpec("EpisodeSuccess", "ml10_gym.wrappers:EpisodeSucc
 # pins them to 0 to hide the goal. The test suite runs the full check_env on every id instead.
 
 
+REGISTRATIONS: dict[str, str] = {
+    **{f"ML10-{family}-v0": family for family in ALL_TASKS},  # one family each, training then held-out
+    "ML10-train-v0": "train",  # the 10 training families
+    "ML10-test-v0": "test",  # the 5 held-out families
+}
+"""The registration table: each id and the ``families`` its meta-env is made with (all else is shared)."""
+
+
 def env_ids() -> list[str]:
     """Every id this package registers: the 15 families, then ``ML10-train-v0`` and ``ML10-test-v0``."""
-    return [f"ML10-{family}-v0" for family in ALL_TASKS] + ["ML10-train-v0", "ML10-test-v0"]
+    return list(REGISTRATIONS)
 
 
-# Meta-training families
-register(
-    id="ML10-reach-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "reach", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-push-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "push", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-pick-place-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "pick-place", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-door-open-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "door-open", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-drawer-close-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "drawer-close", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-button-press-topdown-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "button-press-topdown", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-peg-insert-side-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "peg-insert-side", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-window-open-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "window-open", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-sweep-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "sweep", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-basketball-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "basketball", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-
-# Held-out (meta-test) families
-register(
-    id="ML10-drawer-open-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "drawer-open", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-door-close-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "door-close", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-shelf-place-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "shelf-place", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-sweep-into-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "sweep-into", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-lever-pull-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "lever-pull", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-
-# Mixtures of the split
-register(
-    id="ML10-train-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "train", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
-register(
-    id="ML10-test-v0",
-    entry_point=_ENTRY_POINT,
-    kwargs={"families": "test", "reward_function_version": "v2"},
-    max_episode_steps=DEFAULT_EPISODE_STEPS,
-    additional_wrappers=_EPISODE_SUCCESS,
-    disable_env_checker=True,
-)
+for _id, _families in REGISTRATIONS.items():
+    register(
+        id=_id,
+        entry_point=_ENTRY_POINT,
+        kwargs={"families": _families, "reward_function_version": "v2"},
+        max_episode_steps=DEFAULT_EPISODE_STEPS,
+        additional_wrappers=_EPISODE_SUCCESS,
+        disable_env_checker=True,
+    )

@@ -23,6 +23,21 @@ from ml10_gym.tasks import (
 MAX_EPISODE_STEPS = 500
 """Metaworld's hard horizon: its ``step`` raises past 500 steps in one episode."""
 
+
+def check_episode_limit(max_episode_steps: int) -> None:
+    """Raise ValueError unless ``max_episode_steps`` is within Metaworld's 1 to :data:`MAX_EPISODE_STEPS`.
+
+    >>> check_episode_limit(501)
+    Traceback (most recent call last):
+    ...
+    ValueError: max_episode_steps must be between 1 and 500 (Metaworld's limit), got 501
+    """
+    if not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
+        raise ValueError(
+            f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), got {max_episode_steps}"
+        )
+
+
 DEFAULT_EPISODE_STEPS = 150
 """The paper's episode length, the registered ``max_episode_steps``."""
 

@@ -6,7 +6,7 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
-from ml10_gym.env import MAX_EPISODE_STEPS
+from ml10_gym.env import check_episode_limit
 
 
 def episode_limit(env: gym.Env) -> int | None:
@@ -23,8 +23,9 @@ class EpisodeSuccess(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Add ``info["is_success"]`` on the last step of each episode: 1.0 if any step had ``success``, else 0.0.
 
     SB3 reads ``is_success`` at episode ends for ``rollout/success_rate``. The wrapper sits outside
-    ``TimeLimit`` so that it sees truncation by the episode limit, and it checks that limit at construction:
-    Metaworld cannot run episodes longer than 500 steps.
+    ``TimeLimit`` so that it sees truncation by the episode limit. Being the one ML10 layer that sees that
+    limit at ``gym.make``, it is also where ``max_episode_steps`` is checked (:func:`~ml10_gym.env.
+    check_episode_limit`: Metaworld cannot run episodes longer than 500 steps), before any env is built.
 
     :param env: an env whose steps report ``info["success"]``.
     :raises ValueError: if a TimeLimit inside allows more than 500 steps.
@@ -32,10 +33,8 @@ class EpisodeSuccess(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env) -> None:
         limit = episode_limit(env)
-        if limit is not None and not 1 <= limit <= MAX_EPISODE_STEPS:
-            raise ValueError(
-                f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), got {limit}"
-            )
+        if limit is not None:
+            check_episode_limit(limit)
         gym.utils.RecordConstructorArgs.__init__(self)
         gym.Wrapper.__init__(self, env)
         self._succeeded = False

@@ -303,6 +303,16 @@ class InnerData:
     advantages: th.Tensor
 
 
+def finite_or_previous(adapted: Params, previous: Params) -> tuple[Params, int]:
+    """The adapted parameters, except for tasks where a step gave non-finite values: those keep ``previous``
+    (so no NaN ever acts in an env). :return: the parameters and the number of tasks that kept ``previous``."""
+    finite = th.stack([th.isfinite(p).reshape(p.shape[0], -1).all(dim=1) for p in adapted.values()]).all(dim=0)
+    if bool(finite.all()):
+        return adapted, 0
+    kept = {k: th.where(finite.view(-1, *([1] * (v.dim() - 1))), v, previous[k]) for k, v in adapted.items()}
+    return kept, int((~finite).sum())
+
+
 def adapted_policy(policy: ActorCriticPolicy, params: Params) -> ActorCriticPolicy:
     """A copy of ``policy`` with one task's adapted ``params`` loaded: ``predict`` works on it as usual."""
     clone = copy.deepcopy(policy)

@@ -21,7 +21,7 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
-from ml10_gym import MAX_EPISODE_STEPS
+from ml10_gym import check_episode_limit
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
@@ -72,11 +72,7 @@ class ExperimentConfig:
         for f in dataclasses.fields(self):
             if f.type == "int":  # the annotation's text (postponed annotations)
                 check_int(f.name, getattr(self, f.name))
-        if self.max_episode_steps > MAX_EPISODE_STEPS:
-            raise ValueError(
-                f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), "
-                f"got {self.max_episode_steps}"
-            )
+        check_episode_limit(self.max_episode_steps)
 
     def model_kwargs(self) -> dict[str, Any]:
         return {

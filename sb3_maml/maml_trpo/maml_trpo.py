@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 import io
 import pathlib
 import pickle
 import time
 import warnings
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import gymnasium as gym
@@ -32,8 +31,8 @@ from sb3_maml.global_state import capture_rng_states, restore_rng_states, torch_
 from sb3_maml.maml_trpo.hyperparameters import check_hyperparameters
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
-from sb3_maml.meta_env import check_meta_vec_env, check_waves, env_factory, episode_limit
-from sb3_maml.sampling import Rollouts, Sampler, StopCollection, VecEnvSampler, make_sampler, usable_cores
+from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit
+from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores, vec_env_factory
 from sb3_maml.task_stream import TaskStream
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
@@ -57,26 +56,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
     ("Evaluating MAML on MetaWorld ML10"): 20 tasks per meta-batch, 10 episodes per task, one inner
     policy-gradient step of size 0.1, KL bound 0.01.
 
-    One meta-iteration (one ``collect_rollouts`` and one ``train``):
-
-    1. sample ``meta_batch_size`` tasks from the env (``env.unwrapped.sample_tasks``);
-    2. for each, run ``n_steps`` steps with the current policy, then take ``num_inner_steps`` vanilla
-       policy-gradient steps of size ``inner_lr`` (collecting fresh steps with the adapted policy before each
-       further step), then collect ``n_steps`` steps with the adapted policy;
-    3. outer step: maximise the adapted policies' surrogate on the last data, differentiated through the
-       inner steps (second order unless ``first_order``), with the mean KL between the adapted policies
-       before and after the step (summed over action dimensions) at most ``target_kl``: conjugate gradient
-       on Fisher-vector products through the adaptation, then a backtracking line search that keeps the
-       parameters bit-identical when no step is accepted;
-    4. fit the value network to the returns of all the iteration's data (``baseline="value"``).
-
-    ``total_timesteps`` counts every env step, before and after adaptation, as SB3 does: one iteration is
-    ``meta_batch_size * n_steps * (num_inner_steps + 1)`` steps, so the paper's 300 iterations of 20 tasks
-    x 10 episodes x 150 steps x 2 phases are ``total_timesteps=18_000_000``.
-
-    The inner step adapts the policy MLP, the action head and ``log_std`` (``adapt_log_std=False`` keeps
-    ``log_std`` out of it; the outer step always trains it); the value network is never adapted.
-    Episodes cut by the time limit are treated as over, without bootstrapping, as in garage's MAML-TRPO.
+    One meta-iteration is one ``collect_rollouts`` (tasks, pre-adaptation data, inner steps, post-adaptation data)
+    and one ``train`` (the trust-region outer step through the adaptation, then the value fit): see
+    :mod:`sb3_maml.maml_trpo` for the steps, and ``total_timesteps`` counts every env step of both phases
+    (``steps_per_iteration``; the paper's 300 iterations are 18,000,000).
 
     :param policy: the policy model (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass).
     :param env: a meta-env (its unwrapped env has ``sample_tasks``, ``set_task``, ``get_task``; see
@@ -108,6 +91,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param n_workers: sampler processes (default: the usable cores). With 1, or with a VecEnv that is not a
         DummyVecEnv, tasks are stepped in this process. Results do not depend on it: task i of a phase
         draws its resets and action noise from its own seeded streams.
+    :param sampler_class: the sampling backend, built on first use as ``sampler_class(env_factory, policy,
+        n_workers, **sampler_kwargs)`` (see :class:`sb3_maml.sampling.Sampler`, e.g.
+        :class:`~sb3_maml.sampling.RaySampler`); None: worker processes with ``n_workers`` > 1, else in-process.
+    :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).
     :param use_sde: not supported (must be False); kept for SB3's signature.
     :param stats_window_size: episodes averaged in ``rollout/`` logs.
     :param tensorboard_log: tensorboard log directory.
@@ -226,41 +213,18 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     @property
     def sampler(self) -> Sampler:
-        """The backend that collects meta-batches on the training env, built on first use.
-
-        ``sampler_class(env_factory, policy, n_workers, **sampler_kwargs)`` if one was given; otherwise, for a
-        single env (an id, an env, a one-env DummyVecEnv), :class:`~sb3_maml.sampling.ProcessSampler` with
-        ``n_workers`` > 1 and :class:`~sb3_maml.sampling.LocalSampler` with 1, both building their envs from a
-        factory of the given env; for a VecEnv of several envs, ``n_workers`` > 1 and a DummyVecEnv, a
-        ProcessSampler of its first env's factory, else :class:`~sb3_maml.sampling.VecEnvSampler` over the
-        VecEnv itself, in waves of its ``num_envs`` tasks.
-        """
+        """The backend that collects meta-batches on the training env, built on first use
+        (:func:`~sb3_maml.sampling.training_sampler` says which)."""
         if self._sampler is None:
             assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-            dummy = isinstance(self.env, DummyVecEnv)
-            if self.sampler_class is not None or (dummy and (self.n_workers > 1 or self.env.num_envs == 1)):
-                self._sampler = make_sampler(
-                    self._env_factory(), self.policy, self.n_workers, self.sampler_class, self.sampler_kwargs
-                )
-            else:
-                self._sampler = VecEnvSampler(self.env, self.policy)
+            self._sampler = training_sampler(
+                self.env, self.policy, self.n_workers, self.sampler_class, self.sampler_kwargs
+            )
         return self._sampler
 
-    def _env_factory(self) -> Callable[[], gym.Env]:
-        """A factory of fresh copies of the training env (see :func:`~sb3_maml.meta_env.env_factory`)."""
-        assert self.env is not None
-        if isinstance(self.env, DummyVecEnv):
-            return env_factory(self.env.envs[0])
-        spec = self.env.get_attr("spec", indices=[0])[0]
-        if spec is None:
-            raise ValueError(
-                "sampler_class needs an env it can rebuild: pass an id, an env, a DummyVecEnv, or a VecEnv whose "
-                "sub-envs were made with gym.make"
-            )
-        return functools.partial(gym.make, spec)
-
     def _fresh_env(self) -> gym.Env:
-        return self._env_factory()()
+        assert self.env is not None
+        return vec_env_factory(self.env)()
 
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; the sampler of the previous env is closed (a new one is built on first use)."""
@@ -402,17 +366,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
         """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
         previous ones (and the count goes to ``train/skipped_updates``), so no NaN ever acts in an env."""
-        finite = th.stack([th.isfinite(p).reshape(p.shape[0], -1).all(dim=1) for p in adapted.values()]).all(dim=0)
-        if bool(finite.all()):
-            return adapted
-        bad = int((~finite).sum())
-        self.skipped_updates += bad
-        warnings.warn(
-            f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones",
-            RuntimeWarning,
-            stacklevel=3,
-        )
-        return {k: th.where(finite.view(-1, *([1] * (v.dim() - 1))), v, previous[k]) for k, v in adapted.items()}
+        params, bad = adaptation.finite_or_previous(adapted, previous)
+        if bad:
+            self.skipped_updates += bad
+            warnings.warn(
+                f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones", RuntimeWarning, 3
+            )
+        return params
 
     def adaptation_rollouts(
         self,

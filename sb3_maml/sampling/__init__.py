@@ -2,7 +2,7 @@
 (:class:`RaySampler` imports Ray only when it is built)."""
 
 from sb3_maml.sampling.base import Rollouts, Sampler, StepHook, StopCollection
-from sb3_maml.sampling.choice import make_sampler
+from sb3_maml.sampling.choice import make_sampler, training_sampler, vec_env_factory
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
 from sb3_maml.sampling.ray import RaySampler
 from sb3_maml.sampling.workers import ProcessSampler, SamplerError, usable_cores
@@ -18,5 +18,7 @@ __all__ = [
     "StopCollection",
     "VecEnvSampler",
     "make_sampler",
+    "training_sampler",
     "usable_cores",
+    "vec_env_factory",
 ]

@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 import torch as th
@@ -14,10 +13,10 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.utils import safe_mean
 
-from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline
+from sb3_maml.baselines import Baseline, discounted_returns, episode_clock, fit_linear_baseline, fit_value_mlp
 from sb3_maml.sampling.base import Rollouts
 
-Baseline = Literal["value", "linear"]
+__all__ = ["Baseline", "PhaseBatch", "fit_value_network", "make_phase_batch", "meta_statistics"]
 
 
 @dataclass
@@ -47,15 +46,18 @@ def make_phase_batch(
 ) -> PhaseBatch:
     """Compute baseline values and GAE advantages for each task's column of ``rollouts``.
 
-    The values come from the policy's value network, or from a linear feature baseline fitted per task to
-    that task's discounted returns. GAE is SB3's ``RolloutBuffer.compute_returns_and_advantage`` with one
+    The values come from the policy's value network (``"value"``), from a linear feature baseline fitted per
+    task to that task's discounted returns (``"linear"``), or from a value MLP fitted to all the tasks'
+    discounted returns with a time feature (``"fitted_value"``, :func:`~sb3_maml.baselines.fit_value_mlp`).
+    GAE is SB3's ``RolloutBuffer.compute_returns_and_advantage`` with one
     buffer column per task, so advantages never mix tasks. Nothing is bootstrapped past an episode's end.
     """
     n_tasks, n_steps = rollouts.rewards.shape
     device = policy.device
-    if baseline == "linear":
+    if baseline in ("linear", "fitted_value"):
         targets = discounted_returns(rollouts.rewards, rollouts.episode_starts, gamma)
-        values = fit_linear_baseline(rollouts.observations, episode_clock(rollouts.episode_starts), targets)
+        fit = fit_linear_baseline if baseline == "linear" else fit_value_mlp
+        values = fit(rollouts.observations, episode_clock(rollouts.episode_starts), targets)
     else:
         with th.no_grad():
             flat_obs = th.as_tensor(rollouts.observations, device=device).reshape(n_tasks * n_steps, -1)

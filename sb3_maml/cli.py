@@ -18,6 +18,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from sb3_maml.baselines import BASELINES
 from sb3_maml.experiment import CONFIGS, ExperimentConfig
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
@@ -79,8 +80,10 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--baseline",
-        choices=("value", "linear"),
-        help="advantage baseline: the (32, 32) value net (paper) or a per-task linear baseline",
+        choices=BASELINES,
+        help="advantage baseline: 'value' the policy's (32, 32) value net fitted after each outer step (paper), "
+        "'linear' a per-task linear feature baseline, 'fitted_value' a value MLP with a time feature fitted on "
+        "each phase's data before its advantages",
     )
     group.add_argument(
         "--eval-freq",
@@ -89,6 +92,11 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
+    )
+    group.add_argument(
+        "--eval-episodes",
+        type=POSITIVE_INT,
+        help=f"episodes per held-out task and adaptation step in those evaluations (default {paper.eval_episodes})",
     )
     _evaluation_mode_options(group, default=None)
     group.add_argument(

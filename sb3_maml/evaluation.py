@@ -274,7 +274,8 @@ def untrained_model(model: MAMLTRPO, init_seed: int | None = None, keep_value_ne
     network stays the meta-trained one. Adaptation uses the value network only as the baseline of the
     inner step's advantages, so with it kept the baseline and MAML adapt with the same critic, and the gap
     between them measures the meta-learned initialisation alone, which is what the paper's baseline is for
-    ("to isolate the benefit of meta-learning"). With ``baseline="linear"`` the value network is unused.
+    ("to isolate the benefit of meta-learning"). With ``baseline="linear"`` or ``"fitted_value"`` the value
+    network is unused.
 
     :param init_seed: seed of the initialisation; default the model's own seed, which rebuilds exactly the
         actor meta-training started from.
@@ -306,6 +307,8 @@ def describe_untrained_baseline(model: MAMLTRPO, init_seed: int | None = None, k
     """One sentence saying exactly what :func:`untrained_model` of ``model`` is (for results.md)."""
     if model.baseline == "linear":
         critic = "both adapt with a per-task linear feature baseline refitted on each task's data"
+    elif model.baseline == "fitted_value":
+        critic = "both adapt with a value MLP fitted on each phase's data before its advantages"
     elif keep_value_network:
         critic = "its advantage baseline is the meta-trained value network, the same critic MAML adapts with"
     else:

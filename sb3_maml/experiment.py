@@ -31,6 +31,7 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
+from sb3_maml.baselines import Baseline
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
@@ -52,7 +53,7 @@ class ExperimentConfig:
     num_inner_steps: int = 1
     target_kl: float = 0.01
     first_order: bool = False
-    baseline: str = "value"
+    baseline: Baseline = "value"
     eval_freq: int = 10
     eval_tasks: int = 10
     eval_episodes: int = 10

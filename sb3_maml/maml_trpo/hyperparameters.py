@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
+from sb3_maml.baselines import BASELINES
+
 
 def check_hyperparameters(args: dict[str, Any]) -> None:
     """Refuse out-of-range hyperparameters before anything is built, saying what is allowed."""
@@ -47,8 +49,8 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
     for name in ("gamma", "gae_lambda"):
         if not 0 <= args[name] <= 1:
             raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
-    if args["baseline"] not in ("value", "linear"):
-        raise ValueError(f"baseline must be 'value' or 'linear', got {args['baseline']!r}")
+    if args["baseline"] not in BASELINES:
+        raise ValueError(f"baseline must be one of {', '.join(map(repr, BASELINES))}, got {args['baseline']!r}")
     if args["n_workers"] is not None and (
         not isinstance(args["n_workers"], (int, np.integer)) or args["n_workers"] < 1
     ):

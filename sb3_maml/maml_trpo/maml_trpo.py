@@ -108,8 +108,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param cg_damping: damping added to the Fisher-vector products.
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
-    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration) or ``"linear"``
-        (a linear feature baseline refitted on each task's data, as in the public implementations).
+    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"``
+        (a linear feature baseline refitted on each task's data, as in the public implementations) or
+        ``"fitted_value"`` (a value MLP with a time feature fitted on each phase's standardised returns before
+        that phase's advantages); see :mod:`sb3_maml.baselines`. Only ``"value"`` trains the policy's value net.
     :param learning_rate: the value network's Adam learning rate (a float or a schedule).
     :param n_critic_updates: passes over the iteration's data when fitting the value network.
     :param batch_size: minibatch size of the value-network fit.

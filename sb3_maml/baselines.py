@@ -13,6 +13,7 @@ The three baselines (:data:`BASELINES`, the one list MAMLTRPO, the CLI and the e
 
 from __future__ import annotations
 
+import itertools
 from typing import Literal, get_args
 
 import numpy as np
@@ -54,7 +55,7 @@ def linear_features(observations: np.ndarray, clock: np.ndarray) -> np.ndarray:
 
 
 def time_features(clock: np.ndarray) -> np.ndarray:
-    """``[t, t^2, t^3]`` with ``t = clock / 100`` (the linear feature baseline's time terms), shape (*clock.shape, 3)."""
+    """``[t, t^2, t^3]`` with ``t = clock / 100``: the linear feature baseline's time terms, (*clock.shape, 3)."""
     t = (clock / 100.0)[..., None]
     return np.concatenate([t, t**2, t**3], axis=-1)
 
@@ -107,7 +108,7 @@ def fit_value_mlp(
         th.manual_seed(seed)
         sizes = [x.shape[1], *hidden]
         layers: list[th.nn.Module] = []
-        for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+        for n_in, n_out in itertools.pairwise(sizes):
             layers += [th.nn.Linear(n_in, n_out), th.nn.Tanh()]
         net = th.nn.Sequential(*layers, th.nn.Linear(sizes[-1], 1))
         optimizer = th.optim.Adam(net.parameters(), lr=learning_rate)

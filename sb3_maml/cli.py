@@ -19,7 +19,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from sb3_maml.baselines import BASELINES
-from sb3_maml.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.evaluation import PROTOCOLS
+from sb3_maml.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
 
@@ -56,6 +57,13 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
         choices=sorted(CONFIGS),
         default="paper",
         help="base configuration: 'paper' (300 iterations, ~18M env steps) or 'smoke' (minutes)",
+    )
+    group.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="named changes over --config: 'paper' (default) keeps the paper's configuration exactly; 'tuned' is "
+        f"what won the baseline comparison ({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); "
+        "options given as well override it",
     )
     group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
     group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
@@ -99,6 +107,7 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
         help=f"episodes per held-out task and adaptation step in those evaluations (default {paper.eval_episodes})",
     )
     _evaluation_mode_options(group, default=None)
+    _protocol_option(group, default=None)
     group.add_argument(
         "--checkpoint-freq",
         type=POSITIVE_INT,
@@ -128,6 +137,18 @@ def _evaluation_mode_options(parser: argparse.ArgumentParser | argparse._Argumen
     )
 
 
+def _protocol_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: str | None) -> None:
+    """``--protocol``: the final evaluation's protocol (into ``ExperimentConfig.protocol``)."""
+    parser.add_argument(
+        "--protocol",
+        choices=PROTOCOLS,
+        default=default,
+        help="final evaluation protocol: 'ours' (each task's episodes of each step, the paper's; default) or "
+        "'metaworld_plus' (adapt on 10 episodes per step, report 3 separate ones, per held-out goal, as "
+        "metaworld.evaluation does but counting each task's own episodes once)",
+    )
+
+
 def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", type=Path, help=what)
@@ -146,7 +167,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
-    base = CONFIGS["smoke" if getattr(args, "smoke", False) else args.config]
+    base = with_preset(CONFIGS["smoke" if getattr(args, "smoke", False) else args.config], args.preset or "paper")
     return dataclasses.replace(base, **_overrides(args))  # type: ignore[arg-type]
 
 
@@ -198,6 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
     _evaluation_mode_options(evaluate, default=False)
+    _protocol_option(evaluate, default="ours")
 
     plot = commands.add_parser(
         "plot",
@@ -265,6 +287,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         max_episode_steps=args.max_episode_steps,
         num_inner_steps=model.num_inner_steps,
         deterministic_eval=args.deterministic_eval,
+        protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     final_evaluation(model, args.out, config, args.seed, include_train=False)

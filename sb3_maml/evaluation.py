@@ -207,6 +207,76 @@ def adaptation_rollouts(
     return reported, params
 
 
+PROTOCOLS = ("ours", "metaworld_plus")
+"""Evaluation protocols: ``"ours"`` (the paper's: each column is the episodes the next inner step adapts on)
+and ``"metaworld_plus"`` (:func:`metaworld_plus_rollouts`)."""
+METAWORLD_PLUS_EPISODES = {"adaptation_episodes": 10, "evaluation_episodes": 3}
+"""``metaworld.evaluation.metalearning_evaluation``'s defaults: episodes per inner step, episodes reported."""
+EVALUATION_SEED_OFFSET = PHASE_SEED_STRIDE // 2
+"""The reported episodes of phase k under ``"metaworld_plus"`` seed with ``phase_seed(seed, k) + this``, so
+they are not replays of the episodes the step adapted on."""
+
+
+def metaworld_plus_rollouts(
+    model: MAMLTRPO,
+    tasks: Sequence[Any],
+    vec_env: VecEnv,
+    num_steps: int,
+    seed: int,
+    deterministic: bool = False,
+    adaptation_episodes: int = METAWORLD_PLUS_EPISODES["adaptation_episodes"],
+    evaluation_episodes: int = METAWORLD_PLUS_EPISODES["evaluation_episodes"],
+) -> list[Rollouts]:
+    """Meta-World+'s protocol without its bias: per task, adapt on ``adaptation_episodes`` episodes per inner
+    step, and report ``evaluation_episodes`` separate episodes of the policy after 0..``num_steps`` steps.
+
+    ``metaworld.evaluation.metalearning_evaluation`` does the same per held-out goal but tallies successes
+    per family until every family has its episodes, so envs that finish early and reset are counted again.
+    Here each task (one VecEnv column) contributes exactly its own complete episodes, from a fixed number of
+    steps. Column 0 (no step) is not in Meta-World+'s number; it is reported so the gain can be read.
+
+    :return: the reported rollouts after 0..``num_steps`` steps (sampled, or acting with the mean with
+        ``deterministic``); the inner steps always adapt on sampled episodes.
+    """
+    sampler = VecEnvSampler(vec_env, model.policy)
+    limit = episode_limit(vec_env)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
+    reported = []
+    for step in range(num_steps + 1):
+        seed_k = phase_seed(seed, step)
+        reported.append(
+            sampler.collect(
+                tasks,
+                params,
+                evaluation_episodes * limit,
+                _keep_going,
+                seed_k + EVALUATION_SEED_OFFSET,
+                deterministic=deterministic,
+            )
+        )
+        if step < num_steps:
+            support = sampler.collect(tasks, params, adaptation_episodes * limit, _keep_going, seed_k)
+            params = model.adapt(support, params)
+    return reported
+
+
+def benchmark_facts(env: gym.Env | VecEnv | str) -> dict[str, Any]:
+    """What users mix up when comparing numbers (Metaworld #436): the episode length, the benchmark seed and
+    the reward function version of a meta-env (from its spec's kwargs; defaults 0 and ``"v2"``)."""
+    if isinstance(env, str):
+        registered = gym.spec(env)
+        kwargs, length = dict(registered.kwargs), registered.max_episode_steps
+    else:
+        spec = getattr(env.envs[0] if hasattr(env, "envs") else env, "spec", None)
+        kwargs = dict(spec.kwargs) if spec is not None else {}
+        length = episode_limit(env) if isinstance(env, VecEnv) else getattr(spec, "max_episode_steps", None)
+    return {
+        "max_episode_steps": length,
+        "benchmark_seed": kwargs.get("benchmark_seed", 0),
+        "reward_function_version": kwargs.get("reward_function_version", "v2"),
+    }
+
+
 def adapted_policy(model: MAMLTRPO, params: Params, task_index: int = 0) -> ActorCriticPolicy:
     """A copy of ``model``'s policy with one task's adapted ``params``: ``predict`` works on it as usual."""
     return adaptation.adapted_policy(model.policy, {name: p[task_index] for name, p in params.items()})
@@ -221,6 +291,7 @@ def evaluate_adaptation(
     seed: int | None = 0,
     tasks: Sequence[Any] | None = None,
     deterministic: bool = False,
+    protocol: str = "ours",
 ) -> AdaptationResult:
     """Adapt ``model`` to ``n_tasks`` tasks of ``env`` for 0..``adaptation_steps`` inner steps.
 
@@ -239,7 +310,12 @@ def evaluate_adaptation(
         adapted policy, i.e. on sampled actions; garage's MAML-TRPO evaluator (the public implementation
         of the paper's setup) also measures sampled episodes. True costs ``episodes_per_step`` more
         episodes per task and column, minus the last sampled phase.
+    :param protocol: ``"ours"`` (above) or ``"metaworld_plus"``: adapt on 10 episodes per step and report 3
+        separate episodes after each number of steps (:func:`metaworld_plus_rollouts`; ``episodes_per_step``
+        is then unused). The result's ``protocol`` and benchmark facts (:func:`benchmark_facts`) say which.
     """
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {protocol!r}")
     if adaptation_steps < 0 or episodes_per_step < 1 or n_tasks < 1:
         raise ValueError(
             f"need adaptation_steps >= 0, episodes_per_step >= 1 and n_tasks >= 1; got {adaptation_steps}, "
@@ -251,20 +327,28 @@ def evaluate_adaptation(
     n_steps = episodes_per_step * episode_limit(vec_env)
     with preserved_global_rngs():  # envs of users' may draw from the global generators
         chosen = list(tasks) if tasks is not None else sample_eval_tasks(vec_env, n_tasks, seed)
-        phases, _ = adaptation_rollouts(
-            model,
-            chosen,
-            env=vec_env,
-            num_steps=adaptation_steps,
-            n_steps=n_steps,
-            seed=seed,
-            deterministic=deterministic,
-        )
+        if protocol == "metaworld_plus":
+            base = model._phase_seed() if seed is None else seed
+            phases = metaworld_plus_rollouts(model, chosen, vec_env, adaptation_steps, base, deterministic)
+            episodes_per_step = METAWORLD_PLUS_EPISODES["evaluation_episodes"]
+        else:
+            phases, _ = adaptation_rollouts(
+                model,
+                chosen,
+                env=vec_env,
+                num_steps=adaptation_steps,
+                n_steps=n_steps,
+                seed=seed,
+                deterministic=deterministic,
+            )
     returns = np.array([[np.mean(r) for r in phase.episode_returns] for phase in phases]).T
     success = np.array([[np.mean(s) for s in phase.episode_successes] for phase in phases]).T
     episodes = np.array([[len(r) for r in phase.episode_returns] for phase in phases]).T
     names = [name if name is not None else repr(task) for name, task in zip(phases[0].task_names, chosen, strict=True)]
-    return AdaptationResult(names, returns, success, episodes, episodes_per_step, seed, deterministic)
+    extra = {"protocol": protocol, **benchmark_facts(vec_env)}
+    if protocol == "metaworld_plus":
+        extra["adaptation_episodes"] = METAWORLD_PLUS_EPISODES["adaptation_episodes"]
+    return AdaptationResult(names, returns, success, episodes, episodes_per_step, seed, deterministic, extra)
 
 
 def untrained_model(model: MAMLTRPO, init_seed: int | None = None, keep_value_network: bool = True) -> MAMLTRPO:

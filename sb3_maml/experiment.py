@@ -21,6 +21,7 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
+from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
@@ -31,12 +32,20 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
-from sb3_maml.baselines import Baseline
-from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
+from sb3_maml.evaluation import PROTOCOLS, benchmark_facts, evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
 
 logger = logging.getLogger(__name__)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Exactly the paper's configuration (the default): nothing changes.
+    "paper": {},
+    # What won the baseline comparison of issue 13 (docs/runs/2026-12-13-baseline-comparison/results.md).
+    "tuned": {"baseline": "linear"},
+}
+"""Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 
 
 @dataclass(frozen=True)
@@ -64,12 +73,21 @@ class ExperimentConfig:
     deterministic_eval: bool = False
     """Evaluations report episodes acting with the adapted policies' means instead of the sampled ones
     (False: the paper's protocol; see :func:`~sb3_maml.evaluation.evaluate_adaptation`)."""
+    protocol: str = "ours"
+    """The final evaluation's protocol: ``"ours"`` or ``"metaworld_plus"`` (see
+    :func:`~sb3_maml.evaluation.evaluate_adaptation`); evaluations during training always use ``"ours"``."""
+    preset: str = "paper"
+    """The preset (:data:`PRESETS`) the configuration was built from; recorded in config.json and results.json."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if f.type == "int" and (not isinstance(value, int) or value < 1):
                 raise ValueError(f"{f.name} must be an integer >= 1, got {value!r}")
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {self.protocol!r}")
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {self.preset!r}")
         if not 1 <= self.max_episode_steps <= 500:
             raise ValueError(f"max_episode_steps must be between 1 and 500, got {self.max_episode_steps}")
 
@@ -101,6 +119,16 @@ CONFIGS: dict[str, ExperimentConfig] = {
         checkpoint_freq=1,
     ),
 }
+
+
+def with_preset(config: ExperimentConfig, preset: str) -> ExperimentConfig:
+    """``config`` with the fields of ``PRESETS[preset]`` replaced, and the preset's name recorded.
+
+    :raises ValueError: for an unknown preset, naming the allowed ones.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {preset!r}")
+    return dataclasses.replace(config, preset=preset, **PRESETS[preset])
 
 
 def _versions() -> dict[str, str]:
@@ -178,8 +206,15 @@ def final_evaluation(
         "n_tasks": config.final_test_tasks,
         "seed": seed,
         "deterministic": config.deterministic_eval,
+        "protocol": config.protocol,
     }
-    results: dict[str, Any] = {"test": {}, "seed": seed, "deterministic": config.deterministic_eval}
+    results: dict[str, Any] = {
+        "test": {},
+        "seed": seed,
+        "deterministic": config.deterministic_eval,
+        "protocol": config.protocol,
+        **benchmark_facts(test_env),
+    }
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
         config.final_test_tasks,

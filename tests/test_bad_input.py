@@ -83,7 +83,19 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
     "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
     "study-seeds": (lambda tmp: main(["study", "--out", str(tmp), "--seeds", "1", "1"]), 2, r"repeats \[1\]"),
+    "unknown-protocol": (
+        lambda tmp: evaluate_adaptation(tiny(), point_nav(), n_tasks=1, protocol="metaworld"),
+        ValueError,
+        "protocol must be one of 'ours', 'metaworld_plus', got 'metaworld'",
+    ),
+    "unknown-preset": (lambda tmp: _preset("fast"), ValueError, "preset must be one of 'paper', 'tuned', got 'fast'"),
 }
+
+
+def _preset(name: str) -> object:
+    from sb3_maml.experiment import CONFIGS, with_preset
+
+    return with_preset(CONFIGS["paper"], name)
 
 
 def _study_config(tmp: Path) -> bool:

@@ -8,7 +8,7 @@ import torch as th
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.advantages import make_phase_batch
-from sb3_maml.baselines import episode_clock, fit_linear_baseline
+from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline, fit_value_mlp
 from sb3_maml.sampling import Rollouts
 from tests.sb3_maml.conftest import TINY, point_nav
 
@@ -125,3 +125,17 @@ def test_linear_baseline_ignores_the_value_network_and_is_fitted_to_each_task_al
         model.policy.value_net.bias.add_(10.0)
     again = make_phase_batch(data, model.policy, "linear", 0.9, 1.0, normalize_advantage=False)
     assert th.equal(again.advantages, batch.advantages)
+
+
+def test_fitted_value_baseline_is_fitted_on_the_phase_itself_when_its_advantages_are_computed(model: MAMLTRPO) -> None:
+    data = rollouts(reward_scale=(100.0, 100.0))
+    batch = make_phase_batch(data, model.policy, "fitted_value", 0.9, 1.0, normalize_advantage=False)
+    returns = hand_returns(data.rewards, 0.9)
+    values = fit_value_mlp(data.observations, episode_clock(data.episode_starts), returns)
+    np.testing.assert_allclose(batch.advantages.numpy(), returns - values, rtol=1e-4, atol=1e-3)
+    assert np.abs(values).max() > 1.0  # mapped back from standardised targets to the returns' scale
+    with th.no_grad():
+        model.policy.value_net.bias.add_(10.0)  # the policy's value network plays no part
+    again = make_phase_batch(data, model.policy, "fitted_value", 0.9, 1.0, normalize_advantage=False)
+    assert th.equal(again.advantages, batch.advantages)
+    np.testing.assert_allclose(discounted_returns(data.rewards, data.episode_starts, 0.9), returns, rtol=1e-5)

@@ -1,0 +1,125 @@
+"""The Meta-World+ evaluation protocol, the benchmark facts results record, and the --preset option."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.cli import _config, build_parser
+from sb3_maml.evaluation import (
+    EVALUATION_SEED_OFFSET,
+    AdaptationResult,
+    benchmark_facts,
+    evaluate_adaptation,
+    phase_seed,
+)
+from sb3_maml.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
+from sb3_maml.meta_env import meta_vec_env
+from sb3_maml.sampling import VecEnvSampler
+from tests.sb3_maml.conftest import TINY, point_nav
+
+
+@pytest.fixture(scope="module")
+def trained() -> MAMLTRPO:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
+    model.learn(2 * model.steps_per_iteration)
+    return model
+
+
+def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_asked(trained: MAMLTRPO) -> None:
+    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, n_tasks=3, seed=5, protocol="metaworld_plus")
+    assert result.extra["protocol"] == "metaworld_plus" and result.extra["adaptation_episodes"] == 10
+    assert result.episodes_per_step == 3
+    np.testing.assert_array_equal(result.episodes, 3)  # each task's own episodes, counted once
+    # By hand: one step on 10 sampled episodes of each task, then 3 episodes from other resets.
+    vec_env = meta_vec_env(point_nav(), 3)
+    chosen = _tasks_of(trained, result, vec_env)
+    sampler = VecEnvSampler(vec_env, trained.policy)
+    initial = adaptation.batch_parameters(adaptation.actor_parameters(trained.policy, trained._actor_names), 3)
+    support = sampler.collect(chosen, initial, 10 * 10, lambda *_: True, phase_seed(5, 0))
+    assert all(len(r) == 10 for r in support.episode_returns)
+    adapted = trained.adapt(support, initial)
+    query = sampler.collect(chosen, adapted, 3 * 10, lambda *_: True, phase_seed(5, 1) + EVALUATION_SEED_OFFSET)
+    np.testing.assert_allclose(result.returns[:, 1], [np.mean(r) for r in query.episode_returns], rtol=1e-6)
+    ours = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=3, n_tasks=3, seed=5)
+    assert ours.extra["protocol"] == "ours"
+    assert not np.allclose(ours.returns[:, 1], result.returns[:, 1])  # adapted on 3 episodes, not 10
+
+
+def _tasks_of(model: MAMLTRPO, result: AdaptationResult, vec_env: object) -> list:
+    from sb3_maml.evaluation import sample_eval_tasks
+
+    return sample_eval_tasks(vec_env, len(result.task_names), result.seed)  # type: ignore[arg-type]
+
+
+def test_protocol_and_benchmark_facts_survive_the_json_round_trip_when_results_are_reloaded(trained: MAMLTRPO) -> None:
+    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=0, n_tasks=2, seed=0, protocol="metaworld_plus")
+    again = AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict())))
+    assert again.extra["protocol"] == "metaworld_plus"
+    assert again.extra["max_episode_steps"] == 10
+    assert again.extra["reward_function_version"] == "v2" and again.extra["benchmark_seed"] == 0
+
+
+def test_benchmark_facts_read_the_registered_ml10_spec_when_given_an_id() -> None:
+    spec = gym.spec("ML10-test-v0")
+    facts = benchmark_facts("ML10-test-v0")
+    assert facts["max_episode_steps"] == spec.max_episode_steps
+    assert facts["benchmark_seed"] == spec.kwargs.get("benchmark_seed", 0)
+    assert facts["reward_function_version"] == spec.kwargs.get("reward_function_version", "v2")
+
+
+def test_unknown_protocol_is_refused_naming_the_allowed_ones(trained: MAMLTRPO) -> None:
+    with pytest.raises(ValueError, match=r"'ours', 'metaworld_plus'.*'mw'"):
+        evaluate_adaptation(trained, point_nav(), n_tasks=1, protocol="mw")
+
+
+def parsed(*argv: str) -> ExperimentConfig:
+    return _config(build_parser().parse_args(list(argv)))
+
+
+@pytest.mark.parametrize("command", ["train", "reproduce", "study"])
+def test_paper_preset_is_exactly_the_paper_configuration_when_given_or_not(command: str) -> None:
+    assert parsed(command, "--out", "x") == CONFIGS["paper"]
+    assert parsed(command, "--out", "x", "--preset", "paper") == CONFIGS["paper"]
+    tuned = parsed(command, "--out", "x", "--preset", "tuned")
+    assert tuned.preset == "tuned"
+    paper_values = {k: getattr(CONFIGS["paper"], k) for k in PRESETS["tuned"]}
+    assert dataclasses.replace(tuned, preset="paper", **paper_values) == CONFIGS["paper"]  # only its fields differ
+    assert parsed(command, "--out", "x", "--preset", "tuned", "--baseline", "value").baseline == "value"
+
+
+def test_tuned_preset_goes_over_the_smoke_budget_when_both_are_given() -> None:
+    config = parsed("reproduce", "--out", "x", "--smoke", "--preset", "tuned")
+    assert config.iterations == CONFIGS["smoke"].iterations
+    assert all(getattr(config, k) == v for k, v in PRESETS["tuned"].items())
+
+
+def test_preset_is_recorded_in_config_json_when_a_run_starts(tmp_path: Path) -> None:
+    from sb3_maml.experiment import train
+
+    config = with_preset(
+        dataclasses.replace(
+            CONFIGS["smoke"],
+            env="MAML-PointNav-v0",
+            eval_env="MAML-PointNav-v0",
+            iterations=1,
+            meta_batch_size=2,
+            max_episode_steps=5,
+            eval_tasks=1,
+        ),
+        "tuned",
+    )
+    train(tmp_path, config, seed=0, progress_bar=False)
+    recorded = json.loads((tmp_path / "config.json").read_text())["config"]
+    assert recorded["preset"] == "tuned" and recorded["baseline"] == PRESETS["tuned"]["baseline"]
+
+
+def test_unknown_preset_is_refused_naming_the_allowed_ones() -> None:
+    with pytest.raises(ValueError, match=r"'paper', 'tuned'.*'fast'"):
+        with_preset(CONFIGS["paper"], "fast")

@@ -123,3 +123,19 @@ def test_preset_is_recorded_in_config_json_when_a_run_starts(tmp_path: Path) -> 
 def test_unknown_preset_is_refused_naming_the_allowed_ones() -> None:
     with pytest.raises(ValueError, match=r"'paper', 'tuned'.*'fast'"):
         with_preset(CONFIGS["paper"], "fast")
+
+
+def test_protocol_flag_reaches_the_final_evaluation_configuration_when_given() -> None:
+    assert parsed("reproduce", "--out", "x").protocol == "ours"
+    assert parsed("reproduce", "--out", "x", "--protocol", "metaworld_plus").protocol == "metaworld_plus"
+    assert build_parser().parse_args(["evaluate", "m.zip", "--out", "x"]).protocol == "ours"
+
+
+def test_fitted_value_baseline_trains_the_actor_and_leaves_the_policys_value_net_alone_when_learning() -> None:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="fitted_value", **TINY)
+    before = {k: v.clone() for k, v in model.policy.state_dict().items()}
+    model.learn(2 * model.steps_per_iteration)
+    after = model.policy.state_dict()
+    critic = [k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))]
+    assert critic and all(np.array_equal(before[k], after[k]) for k in critic)
+    assert any(not np.array_equal(before[k], after[k]) for k in model._actor_names)

@@ -263,7 +263,12 @@ def evaluation_protocol(logs: RunLogs, baseline: AdaptationResult | None) -> dic
             "not recorded (final_evaluation.json predates the record; its baseline also had an untrained "
             "value network)",
         )
-    return {"deterministic": bool(deterministic), "untrained_baseline": described}
+    facts = {key: logs.final[key] for key in BENCHMARK_FACT_KEYS if key in logs.final}
+    return {"deterministic": bool(deterministic), "untrained_baseline": described, **facts}
+
+
+BENCHMARK_FACT_KEYS = ("protocol", "max_episode_steps", "benchmark_seed", "reward_function_version")
+"""What final_evaluation.json records about how its numbers were made (see ``evaluation.benchmark_facts``)."""
 
 
 def _fmt(value: float | None) -> str:
@@ -350,6 +355,11 @@ def results_markdown(results: dict[str, Any]) -> str:
         )
     if protocol["untrained_baseline"]:
         lines.append(f"- The untrained baseline is {protocol['untrained_baseline']}.")
+    if "protocol" in protocol:
+        lines.append(
+            f"- Protocol `{protocol['protocol']}`, episodes of {protocol.get('max_episode_steps')} steps, benchmark "
+            f"seed {protocol.get('benchmark_seed')}, reward function {protocol.get('reward_function_version')}."
+        )
     lines += ["", *FIGURE_1_NOTE]
     lines += ["", "## Configuration", "", "```json", json.dumps(results["config"], indent=1), "```"]
     lines += ["", "## Notes", ""]

@@ -41,6 +41,11 @@ def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:
     assert results["evaluation"]["deterministic"] is False and "Stochastic evaluation" in markdown
     assert "meta-trained value network" in results["evaluation"]["untrained_baseline"]
     assert f"- The untrained baseline is {results['evaluation']['untrained_baseline']}." in markdown
+    # which protocol, episode length, benchmark seed and reward version produced the numbers, and the preset
+    evaluation = results["evaluation"]
+    assert evaluation["protocol"] == "ours" and evaluation["max_episode_steps"] == 20
+    assert evaluation["benchmark_seed"] == 0 and evaluation["reward_function_version"] == "v2"
+    assert results["config"]["preset"] == "paper" and "Protocol `ours`, episodes of 20 steps" in markdown
     assert (smoke_run / "model.zip").is_file() and list((smoke_run / "checkpoints").glob("*.zip"))
 
 

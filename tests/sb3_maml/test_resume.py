@@ -8,6 +8,7 @@ import pytest
 import torch as th
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.baselines import BASELINES
 from tests.sb3_maml.conftest import TINY, point_nav
 
 
@@ -15,7 +16,7 @@ def tiny(**overrides: object) -> MAMLTRPO:
     return MAMLTRPO("MlpPolicy", point_nav(), seed=0, **{**TINY, **overrides})  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("baseline", ["value", "linear"])
+@pytest.mark.parametrize("baseline", BASELINES)
 def test_two_plus_two_iterations_equal_four(tmp_path: Path, baseline: str) -> None:
     straight = tiny(baseline=baseline)
     straight.learn(4 * straight.steps_per_iteration)

@@ -43,7 +43,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Exactly the paper's configuration (the default): nothing changes.
     "paper": {},
     # What won the baseline comparison of issue 13 (docs/runs/2026-12-13-baseline-comparison/results.md).
-    "tuned": {"baseline": "linear"},
+    "tuned": {"baseline": "fitted_value"},
 }
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 

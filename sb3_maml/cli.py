@@ -22,7 +22,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ml10_gym import MAX_EPISODE_STEPS
-from sb3_maml.experiment import CONFIGS, SAMPLERS, ExperimentConfig, Sampling
+from sb3_maml.baselines import BASELINES
+from sb3_maml.evaluation import PROTOCOLS
+from sb3_maml.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
 from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
@@ -65,6 +67,13 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
         default="paper",
         help="base configuration: 'paper' (300 iterations, ~18M env steps) or 'smoke' (minutes)",
     )
+    group.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="named changes over --config: 'paper' (default) keeps the paper's configuration exactly; 'tuned' is "
+        f"what won the baseline comparison ({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); "
+        "options given as well override it",
+    )
     group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
     group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
     group.add_argument(
@@ -88,8 +97,10 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--baseline",
-        choices=("value", "linear"),
-        help="advantage baseline: the (32, 32) value net (paper) or a per-task linear baseline",
+        choices=BASELINES,
+        help="advantage baseline: 'value' the policy's (32, 32) value net fitted after each outer step (paper), "
+        "'linear' a per-task linear feature baseline, 'fitted_value' a value MLP with a time feature fitted on "
+        "each phase's data before its advantages",
     )
     group.add_argument(
         "--eval-freq",
@@ -99,7 +110,13 @@ def _training_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
     )
+    group.add_argument(
+        "--eval-episodes",
+        type=POSITIVE_INT,
+        help=f"episodes per held-out task and adaptation step in those evaluations (default {paper.eval_episodes})",
+    )
     _evaluation_mode_options(group, default=None)
+    _protocol_option(group, default=None)
     group.add_argument(
         "--checkpoint-freq",
         type=POSITIVE_INT,
@@ -153,6 +170,18 @@ def _sampling(args: argparse.Namespace) -> Sampling:
     return Sampling(args.sampler, args.n_workers, args.ray_address)
 
 
+def _protocol_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: str | None) -> None:
+    """``--protocol``: the final evaluation's protocol (into ``ExperimentConfig.protocol``)."""
+    parser.add_argument(
+        "--protocol",
+        choices=PROTOCOLS,
+        default=default,
+        help="final evaluation protocol: 'ours' (each task's episodes of each step, the paper's; default) or "
+        "'metaworld_plus' (adapt on 10 episodes per step, report 3 separate ones, per held-out goal, as "
+        "metaworld.evaluation does but counting each task's own episodes once)",
+    )
+
+
 def _run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
     where = parser.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", type=Path, help=what)
@@ -171,7 +200,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, object]:
 
 
 def _config(args: argparse.Namespace) -> ExperimentConfig:
-    base = CONFIGS["smoke" if getattr(args, "smoke", False) else args.config]
+    base = with_preset(CONFIGS["smoke" if getattr(args, "smoke", False) else args.config], args.preset or "paper")
     return dataclasses.replace(base, **_overrides(args))  # type: ignore[arg-type]
 
 
@@ -224,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _evaluate_options(evaluate)
     _sampling_options(evaluate)
+    _protocol_option(evaluate, default="ours")
 
     plot = commands.add_parser(
         "plot",
@@ -383,6 +413,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         max_episode_steps=args.max_episode_steps,
         num_inner_steps=model.num_inner_steps,
         deterministic_eval=args.deterministic_eval,
+        protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     final_evaluation(model, args.out, config, args.seed, include_train=False)

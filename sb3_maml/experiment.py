@@ -22,6 +22,7 @@ from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
 from ml10_gym import check_episode_limit
+from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
@@ -32,7 +33,7 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
-from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
+from sb3_maml.evaluation import PROTOCOLS, benchmark_facts, evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.run_figures import lists_figures
@@ -40,6 +41,15 @@ from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
 from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Exactly the paper's configuration (the default): nothing changes.
+    "paper": {},
+    # What won the baseline comparison of issue 13 (docs/runs/2026-12-13-baseline-comparison/results.md).
+    "tuned": {"baseline": "fitted_value"},
+}
+"""Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +66,7 @@ class ExperimentConfig:
     num_inner_steps: int = 1
     target_kl: float = 0.01
     first_order: bool = False
-    baseline: str = "value"
+    baseline: Baseline = "value"
     eval_freq: int = 10
     eval_tasks: int = 10
     eval_episodes: int = 10
@@ -67,12 +77,21 @@ class ExperimentConfig:
     deterministic_eval: bool = False
     """Evaluations report episodes acting with the adapted policies' means instead of the sampled ones
     (False: the paper's protocol; see :func:`~sb3_maml.evaluation.evaluate_adaptation`)."""
+    protocol: str = "ours"
+    """The final evaluation's protocol: ``"ours"`` or ``"metaworld_plus"`` (see
+    :func:`~sb3_maml.evaluation.evaluate_adaptation`); evaluations during training always use ``"ours"``."""
+    preset: str = "paper"
+    """The preset (:data:`PRESETS`) the configuration was built from; recorded in config.json and results.json."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if f.type == "int":  # the annotation's text (postponed annotations)
                 check_int(f.name, getattr(self, f.name))
         check_episode_limit(self.max_episode_steps)
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {self.protocol!r}")
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {self.preset!r}")
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
@@ -146,6 +165,16 @@ CONFIGS: dict[str, ExperimentConfig] = {
         checkpoint_freq=1,
     ),
 }
+
+
+def with_preset(config: ExperimentConfig, preset: str) -> ExperimentConfig:
+    """``config`` with the fields of ``PRESETS[preset]`` replaced, and the preset's name recorded.
+
+    :raises ValueError: for an unknown preset, naming the allowed ones.
+    """
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {preset!r}")
+    return dataclasses.replace(config, preset=preset, **PRESETS[preset])
 
 
 def _versions() -> dict[str, str]:
@@ -236,8 +265,15 @@ def final_evaluation(
         "n_tasks": config.final_test_tasks,
         "seed": seed,
         "deterministic": config.deterministic_eval,
+        "protocol": config.protocol,
     }
-    results: dict[str, Any] = {"test": {}, "seed": seed, "deterministic": config.deterministic_eval}
+    results: dict[str, Any] = {
+        "test": {},
+        "seed": seed,
+        "deterministic": config.deterministic_eval,
+        "protocol": config.protocol,
+        **benchmark_facts(test_env),
+    }
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
         config.final_test_tasks,

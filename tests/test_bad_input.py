@@ -111,7 +111,19 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         ValueError,
         "iterations must be an integer >= 1, got True",
     ),
+    "unknown-protocol": (
+        lambda tmp: evaluate_adaptation(tiny(), point_nav(), n_tasks=1, protocol="metaworld"),
+        ValueError,
+        "protocol must be one of 'ours', 'metaworld_plus', got 'metaworld'",
+    ),
+    "unknown-preset": (lambda tmp: _preset("fast"), ValueError, "preset must be one of 'paper', 'tuned', got 'fast'"),
 }
+
+
+def _preset(name: str) -> object:
+    from sb3_maml.experiment import CONFIGS, with_preset
+
+    return with_preset(CONFIGS["paper"], name)
 
 
 def _study_config(tmp: Path) -> bool:

@@ -381,7 +381,7 @@ def evaluate_adaptation(
     success = np.array([[np.mean(s) for s in phase.episode_successes] for phase in phases]).T
     episodes = np.array([[len(r) for r in phase.episode_returns] for phase in phases]).T
     names = [name if name is not None else repr(task) for name, task in zip(phases[0].task_names, chosen, strict=True)]
-    extra = {"protocol": protocol, **benchmark_facts(vec_env)}
+    extra = {"protocol": protocol, **benchmark_facts(target)}
     if protocol == "metaworld_plus":
         extra["adaptation_episodes"] = METAWORLD_PLUS_EPISODES["adaptation_episodes"]
     return AdaptationResult(names, returns, success, episodes, episodes_per_step, seed, deterministic, extra)

@@ -19,7 +19,7 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 TINY = "meta_batch_size=2, episodes_per_task=1, n_steps=30"
 
 SHRINK = {
-    'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0)': f'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, {TINY})',
+    'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0': f'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, {TINY}',
     "model.learn(progress_bar=True)": "model.learn(model.steps_per_iteration, progress_bar=True)",
     'model.learn(callback=MetaEvalCallback("ML10-test-v0", eval_freq=10,': (
         'model.learn(model.steps_per_iteration, callback=MetaEvalCallback("ML10-test-v0", eval_freq=10, n_tasks=2, '

@@ -144,7 +144,12 @@ class RaySampler:
         self.max_restarts, self.restarts = max_restarts, 0
         self._uses_started_ray = False
         if not ray.is_initialized():
-            kwargs: dict[str, Any] = {"include_dashboard": False, **(init_kwargs or {})}
+            # Ray's own INFO lines ("Started a local Ray instance") would print at every run: warnings only.
+            kwargs: dict[str, Any] = {
+                "include_dashboard": False,
+                "logging_level": logging.WARNING,
+                **(init_kwargs or {}),
+            }
             if address is None:  # "local": a new Ray even if one runs on this machine already
                 kwargs = {"address": "local", "num_cpus": self.n_workers, **kwargs}
             else:

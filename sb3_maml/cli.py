@@ -481,6 +481,7 @@ def _add_study_command(commands: argparse._SubParsersAction) -> None:
     )
     _training_options(study)
     _sampling_options(study)
+    _video_options_of_reproduce(study)
     study.set_defaults(seed=None)  # a study takes --seeds; --seed is refused in _study
     for action in study._actions:
         if action.dest == "seed":
@@ -528,7 +529,7 @@ def _study(args: argparse.Namespace) -> None:
         seeds,
         config,
         progress_bar=not args.no_progress_bar,
-        executor=functools.partial(study.run_sequentially, sampling=sampling),
+        executor=functools.partial(study.run_sequentially, sampling=sampling, video=not args.no_video),
         reps=args.bootstrap_reps,
         bootstrap_seed=args.bootstrap_seed,
     )

@@ -108,9 +108,10 @@ def run_sequentially(
     config: ExperimentConfig,
     progress_bar: bool,
     sampling: Sampling = Sampling(),  # noqa: B008  # frozen: safe as a default
+    video: bool = True,
 ) -> None:
     """Run the seeds one after another: finished ones are kept, interrupted ones resumed, new ones started,
-    each sampling as ``sampling`` says."""
+    each sampling as ``sampling`` says (and with adaptation videos at the end unless ``video`` is False)."""
     for job in jobs:
         if job.state == "finished":
             logger.info("seed %d: finished, kept (%s)", job.seed, job.directory)
@@ -124,7 +125,9 @@ def run_sequentially(
             "seed %d: %s in %s", job.seed, "resuming" if job.state == "interrupted" else "starting", job.directory
         )
         resume = job.state == "interrupted"
-        reproduce(job.directory, config, job.seed, progress_bar=progress_bar, resume=resume, sampling=sampling)
+        reproduce(
+            job.directory, config, job.seed, progress_bar=progress_bar, resume=resume, sampling=sampling, video=video
+        )
 
 
 def _check_seeds(seeds: Sequence[int]) -> list[int]:

@@ -106,22 +106,43 @@ def worker_sampler(n_workers: int = 2, timeout: float = 600.0, env_factory: Any 
 TASKS = [(0.1, 0.2), (-0.3, 0.1), (0.4, -0.4), (0.0, 0.3)]
 
 
-def test_a_killed_worker_is_restarted_and_its_tasks_collected_again() -> None:
-    import os
-    import signal
-    import threading
+class DiesOnce(PointNavEnv):
+    """Kills its own process on its first step if a flag file exists (and removes it): a worker dying
+    mid-collection, at a known point whatever the machine's speed."""
 
-    reference_sampler, params = worker_sampler()
+    flag = ""
+
+    def step(self, action: Any) -> Any:
+        import contextlib
+        import os
+        import signal
+
+        if self.flag:
+            with contextlib.suppress(FileNotFoundError):  # one worker claims the flag
+                os.remove(self.flag)
+                os.kill(os.getpid(), signal.SIGKILL)
+        return super().step(action)
+
+
+def test_a_killed_worker_is_restarted_and_its_tasks_collected_again(tmp_path: Any) -> None:
+    flag = tmp_path / "die"
+
+    def factory() -> gym.Env:
+        env = DiesOnce()
+        env.flag = str(flag)
+        return gym.wrappers.TimeLimit(env, 10)
+
+    reference_sampler, params = worker_sampler(env_factory=factory)
     reference = reference_sampler.collect(TASKS, params, 200, lambda *_: True, 3)
     reference_sampler.close()
 
-    sampler, params = worker_sampler()
+    sampler, params = worker_sampler(env_factory=factory)
     sampler.collect(TASKS, params, 10, lambda *_: True, 0)  # the workers are up
-    victim = sampler.pids[1]
-    assert victim is not None
-    threading.Timer(0.05, os.kill, (victim, signal.SIGKILL)).start()  # dies mid-collection
+    before = sampler.pids
+    flag.write_text("")  # the first worker to step next dies mid-collection
     rollouts = sampler.collect(TASKS, params, 200, lambda *_: True, 3)
-    assert sampler.restarts == 1 and sampler.pids[1] != victim
+    assert sampler.restarts == 1 and not flag.exists()
+    assert sum(new != old for new, old in zip(sampler.pids, before, strict=True)) == 1  # one replaced
     np.testing.assert_array_equal(rollouts.observations, reference.observations)
     np.testing.assert_array_equal(rollouts.actions, reference.actions)
     sampler.close()

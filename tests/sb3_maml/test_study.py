@@ -209,7 +209,8 @@ def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixtur
 @pytest.fixture(scope="module")
 def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("study")
-    assert main(["study", "--smoke", "--out", str(out), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+    argv = ["study", "--smoke", "--out", str(out), "--no-progress-bar", "--no-video", "--bootstrap-reps", "200"]
+    assert main(argv) == 0
     return out
 
 
@@ -256,7 +257,8 @@ def test_a_finished_seed_is_kept_and_an_interrupted_one_resumed_when_the_study_r
     (resumed / "final_evaluation.json").unlink()
     (resumed / "results.json").unlink()
     with caplog.at_level(logging.INFO):
-        assert main(["study", "--resume", str(smoke_study), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+        argv = ["study", "--resume", str(smoke_study), "--no-progress-bar", "--no-video", "--bootstrap-reps", "200"]
+        assert main(argv) == 0
     assert "seed 0: finished, kept" in caplog.text and "seed 1: resuming" in caplog.text
     assert {p: p.stat().st_mtime_ns for p in before} == before
     assert json.loads((resumed / "final_evaluation.json").read_text()) == uninterrupted

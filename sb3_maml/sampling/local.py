@@ -208,8 +208,7 @@ class LocalSampler:
         self.reserve(len(tasks))
         if self._sampler is None or self._sampler.env.num_envs != len(tasks):
             self._sampler = VecEnvSampler(DummyVecEnv([Prebuilt(e) for e in self.envs[: len(tasks)]]), self.policy)
-        extra = {"deterministic": True} if deterministic else {}
-        return self._sampler.collect(tasks, params, n_steps, on_step, seed, **extra)
+        return self._sampler.collect(tasks, params, n_steps, on_step, seed, deterministic)
 
     def close(self) -> None:
         for env in self.envs:

@@ -14,13 +14,15 @@ its descendants: workers, and Ray's own processes where it started them; from /p
 starts) and ``ray-cluster`` (RaySampler on a two-node ``ray.cluster_utils.Cluster`` on this machine, one
 CPU per worker spread over the nodes; its start-up includes the cluster's). With more than one, a last
 table gives each backend's start-up, per-iteration sampling time and sampling steps/s as ratios to the
-process sampler's with the same number of workers, measured in the same run.
+process sampler's with the same number of workers, measured in the same run, and whether the policy's
+parameters after the run are bitwise those of the process sampler's run (a digest of the ``state_dict``).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import json
 import os
 import subprocess
@@ -105,6 +107,9 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
         model.train()
         learner.append(time.perf_counter() - t)
     memory = tree_peak_rss_mb()
+    digest = hashlib.sha256()
+    for name, value in sorted(model.policy.state_dict().items()):
+        digest.update(name.encode() + value.numpy().tobytes())
     model.sampler.close()
     if cluster is not None:
         import ray
@@ -122,6 +127,7 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
                 "learner_s": sum(learner),
                 "steps": steps,
                 "peak_memory_mb": memory,
+                "digest": digest.hexdigest()[:12],
             }
         )
     )
@@ -179,7 +185,7 @@ def print_ratios(results: Results, samplers: list[str], workers: list[int], n: i
     print(f"per iteration ({n} measured), and as a ratio to the process sampler with as many workers")
     print(
         f"{'sampler':>12}{'workers':>8}{'start-up s':>11}{'x proc':>7}{'sampling s':>11}{'x proc':>7}"
-        f"{'sampling steps/s':>17}{'x proc':>7}{'peak MB':>8}{'x proc':>7}"
+        f"{'sampling steps/s':>17}{'x proc':>7}{'peak MB':>8}{'x proc':>7}  parameters"
     )
     for sampler in samplers:
         for count in workers:
@@ -190,6 +196,7 @@ def print_ratios(results: Results, samplers: list[str], workers: list[int], n: i
                 f"{sampling:>11.1f}{r['sampling_s'] / p['sampling_s']:>7.2f}{rate:>17,.0f}"
                 f"{rate / (p['steps'] / p['sampling_s']):>7.2f}{r['peak_memory_mb']:>8.0f}"
                 f"{r['peak_memory_mb'] / p['peak_memory_mb']:>7.2f}"
+                f"  {r['digest']} ({'same as' if r['digest'] == p['digest'] else 'DIFFERENT from'} process)"
             )
 
 

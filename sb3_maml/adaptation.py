@@ -111,6 +111,13 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
     return vmap(one_task)(prefixed, obs)
 
 
+def is_plain_mlp(policy: ActorCriticPolicy) -> bool:
+    """Whether the actor path is parameter-free features, Linear layers and parameter-free activations
+    (SB3's MlpPolicy): then :func:`actor_outputs` runs it as batched matrix products, and it holds no state
+    besides the parameters it is given."""
+    return _mlp_plan(policy) is not None
+
+
 def _mlp_plan(policy: ActorCriticPolicy) -> list[tuple[str, nn.Module]] | None:
     """The actor path as (parameter prefix, module) steps, if it is parameter-free features, then Linear layers
     and parameter-free activations (SB3's MlpPolicy); None for anything else."""

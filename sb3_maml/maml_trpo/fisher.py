@@ -14,16 +14,25 @@ outputs, which is known in closed form (``1 / sigma^2`` for Gaussian means, 2 fo
 forward-mode pass (``J v``, forward over the inner step's reverse pass) and one reverse pass through a graph
 built once (``J^T w``). :func:`fisher_vector_product` is that; ``trust_region.fisher_vector_product`` is
 the plain double-backward version it is tested against.
+
+The forward-mode pass is the learner's largest cost, and part of it is ``torch.func``'s interpretation
+overhead, not arithmetic: :class:`TangentMap` records the pass's operations once (``make_fx``, the tracer
+behind ``torch.func.linearize``) with the data as inputs, and replays the recording for every product and
+every later meta-iteration with data of the same shapes. The recording runs the same kernels in the same order
+as the eager pass, so the products are bitwise the same (``tests/sb3_maml/test_fisher.py``), and the
+forward-mode pass takes about a fifth less time at the paper's configuration (``python -m benchmarks.learner``).
 """
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
 
 import torch as th
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from torch.func import jvp, vjp
+from torch.fx.experimental.proxy_tensor import make_fx
 
 from sb3_maml import adaptation
 from sb3_maml.maml_trpo.trust_region import unflatten
@@ -69,6 +78,64 @@ class AdaptedOutputs:
         return outputs, log_std
 
 
+TRACE_MIN_SAMPLES = 8192
+"""Post-adaptation samples from which :class:`TangentMap` records the forward pass (recording costs about a
+second once; below this size the eager pass is cheap anyway)."""
+
+
+class TangentMap:
+    """``(theta, v) -> J v`` for an :class:`AdaptedOutputs`, recorded once per problem shape and replayed.
+
+    The recording takes ``theta``, ``v`` and the data tensors as inputs, so it serves every meta-iteration whose
+    data have the same shapes; it is kept per policy (a weak reference) and per structure of the problem (the
+    parameter and data shapes and dtypes, the inner learning rate, first or second order, the adapted names).
+    Only plain MLP policies are recorded (:func:`sb3_maml.adaptation.is_plain_mlp`): any other module could
+    hold state the recording would freeze. The others, and problems under :data:`TRACE_MIN_SAMPLES`, use
+    ``torch.func.jvp`` directly.
+    """
+
+    _recordings: weakref.WeakKeyDictionary[ActorCriticPolicy, dict[tuple, Callable[..., tuple[th.Tensor, ...]]]]
+    _recordings = weakref.WeakKeyDictionary()
+
+    def __init__(self, adapted_outputs: AdaptedOutputs, record: bool | None = None) -> None:
+        self.adapted_outputs = adapted_outputs
+        samples = adapted_outputs.post_observations.shape[0] * adapted_outputs.post_observations.shape[1]
+        if record is None:
+            record = samples >= TRACE_MIN_SAMPLES and adaptation.is_plain_mlp(adapted_outputs.policy)
+        self.record = record
+        self._data = [adapted_outputs.post_observations] + [
+            t for step in adapted_outputs.inner for t in (step.observations, step.actions, step.advantages)
+        ]
+
+    def _key(self, theta: th.Tensor) -> tuple:
+        a = self.adapted_outputs
+        tensors = [theta, *a.like, *self._data]
+        return (
+            tuple(a.names),
+            tuple(sorted(a.adapted_names)),
+            a.inner_lr,
+            a.second_order,
+            tuple((tuple(t.shape), t.dtype, t.device) for t in tensors),
+        )
+
+    def __call__(self, theta: th.Tensor, vector: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        if not self.record:
+            return jvp(self.adapted_outputs, (theta,), (vector,))[1]
+        recordings = self._recordings.setdefault(self.adapted_outputs.policy, {})
+        key = self._key(theta)
+        if key not in recordings:
+            recordings[key] = make_fx(self._pure)(theta, vector, *self._data)
+        return recordings[key](theta, vector, *self._data)
+
+    def _pure(self, theta: th.Tensor, vector: th.Tensor, *data: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """The tangent as a function of its inputs only: the same problem on the given data tensors."""
+        a = self.adapted_outputs
+        post, rest = data[0], data[1:]
+        inner = [adaptation.InnerData(*rest[i : i + 3]) for i in range(0, len(rest), 3)]
+        same = AdaptedOutputs(a.policy, a.names, a.like, a.adapted_names, inner, post, a.inner_lr, a.second_order)
+        return jvp(same, (theta,), (vector,))[1]
+
+
 class Linearization:
     """The adapted policies' outputs at ``theta``, with the reverse pass kept for reuse.
 
@@ -76,8 +143,9 @@ class Linearization:
     :meth:`fisher_vector_product` gives ``v -> (J^T F J + damping I) v``.
     """
 
-    def __init__(self, adapted_outputs: AdaptedOutputs, theta: th.Tensor) -> None:
+    def __init__(self, adapted_outputs: AdaptedOutputs, theta: th.Tensor, record: bool | None = None) -> None:
         self.adapted_outputs, self.theta = adapted_outputs, theta
+        self.tangent = TangentMap(adapted_outputs, record)
         primal, self._pullback = vjp(adapted_outputs, theta)[:2]
         self.outputs, self.log_std = primal[0].detach(), primal[1].detach()
 
@@ -92,7 +160,7 @@ class Linearization:
         probabilities = th.softmax(self.outputs, dim=-1)
 
         def product(vector: th.Tensor) -> th.Tensor:
-            d_outputs, d_log_std = jvp(self.adapted_outputs, (self.theta,), (vector,))[1]
+            d_outputs, d_log_std = self.tangent(self.theta, vector)
             if gaussian:
                 w_outputs = d_outputs * inverse_variance / n_samples
                 w_log_std = 2.0 * d_log_std / n_tasks  # each of a task's N samples contributes 2 / (T N)
@@ -106,7 +174,10 @@ class Linearization:
 
 
 def fisher_vector_product(
-    adapted_outputs: AdaptedOutputs, theta: th.Tensor, damping: float
+    adapted_outputs: AdaptedOutputs, theta: th.Tensor, damping: float, record: bool | None = None
 ) -> Callable[[th.Tensor], th.Tensor]:
-    """``v -> (J^T F J + damping I) v`` at ``theta`` (= the KL Hessian there when ``theta`` is ``theta_old``)."""
-    return Linearization(adapted_outputs, theta).fisher_vector_product(damping)
+    """``v -> (J^T F J + damping I) v`` at ``theta`` (= the KL Hessian there when ``theta`` is ``theta_old``).
+
+    :param record: replay a recording of the forward pass (:class:`TangentMap`); None: by the problem's size.
+    """
+    return Linearization(adapted_outputs, theta, record).fisher_vector_product(damping)

@@ -81,3 +81,42 @@ def test_log_probs_match_sb3() -> None:
     dist = adaptation.distribution(policy, params, inner[0].observations)
     ours = adaptation.gaussian_log_prob(dist.distribution.mean, params["log_std"].unsqueeze(1), inner[0].actions)
     th.testing.assert_close(ours, adaptation.log_prob(dist, inner[0].actions))
+
+
+@pytest.mark.parametrize("dtype", [th.float64, th.float32])
+@pytest.mark.parametrize("second_order", [True, False])
+@pytest.mark.parametrize("space", [gym.spaces.Box(-1, 1, (2,)), gym.spaces.Discrete(4)], ids=["box", "discrete"])
+@pytest.mark.parametrize("n_inner", [1, 2])
+def test_recorded_products_equal_the_eager_ones_bitwise(
+    space: gym.Space, second_order: bool, n_inner: int, dtype: th.dtype
+) -> None:
+    policy, names, like, inner, post_obs, theta = setup_problem(space, n_inner)
+    policy = policy.to(dtype)
+    like = [dict(policy.named_parameters())[n] for n in names]
+    inner = [adaptation.InnerData(*(t.to(dtype) for t in (d.observations, d.actions, d.advantages))) for d in inner]
+    post_obs, theta = post_obs.to(dtype), theta.to(dtype)
+    outputs = fisher.AdaptedOutputs(policy, names, like, names, inner, post_obs, 0.4, second_order)
+    eager = fisher.fisher_vector_product(outputs, theta, damping=0.01, record=False)
+    recorded = fisher.fisher_vector_product(outputs, theta, damping=0.01, record=True)
+    gen = th.Generator().manual_seed(2)
+    for _ in range(3):
+        v = th.randn(theta.shape, generator=gen, dtype=dtype)
+        assert th.equal(recorded(v), eager(v))
+
+
+def test_a_recording_serves_new_data_of_the_same_shapes_and_not_other_shapes() -> None:
+    policy, names, like, inner, post_obs, theta = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1)
+    fisher.TangentMap._recordings.pop(policy, None)
+
+    def product(inner: list, post_obs: th.Tensor) -> th.Tensor:
+        outputs = fisher.AdaptedOutputs(policy, names, like, names, inner, post_obs, 0.4, True)
+        return fisher.fisher_vector_product(outputs, theta, damping=0.01, record=True)(th.ones_like(theta))
+
+    product(inner, post_obs)
+    _, _, _, other_inner, other_post, _ = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1, seed=5)
+    replayed = product(other_inner, other_post)
+    assert len(fisher.TangentMap._recordings[policy]) == 1  # replayed, not recorded again
+    outputs = fisher.AdaptedOutputs(policy, names, like, names, other_inner, other_post, 0.4, True)
+    assert th.equal(replayed, fisher.fisher_vector_product(outputs, theta, 0.01, record=False)(th.ones_like(theta)))
+    product(inner, post_obs[:, :4])  # fewer post-adaptation samples: a new recording
+    assert len(fisher.TangentMap._recordings[policy]) == 2

@@ -24,6 +24,7 @@ import pytest
 import torch as th
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.maml_trpo import fisher
 
 
 def digest(model: MAMLTRPO) -> str:
@@ -68,3 +69,24 @@ def test_two_ml10_iterations_end_with_the_pinned_parameters() -> None:
     )
     model.learn(2 * model.steps_per_iteration)
     assert digest(model) == "7c129858215ba54e"
+
+
+@pytest.mark.parametrize(
+    ("options", "expected"),
+    [
+        ({}, "d991d583ebc5a616"),
+        ({"first_order": True}, "614ac0a70a65eecc"),
+        ({"num_inner_steps": 2}, "6e80192ca5856712"),
+    ],
+    ids=["second order", "first order", "two inner steps"],
+)
+def test_recorded_fisher_products_end_with_the_pinned_parameters(
+    options: dict[str, Any], expected: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(fisher, "TRACE_MIN_SAMPLES", 0)  # record at any size: these runs are small
+    th.set_num_threads(1)
+    env = gym.make("MAML-PointNav-v0", max_episode_steps=10)
+    model = MAMLTRPO("MlpPolicy", env, **POINT_NAV, n_workers=1, **options)
+    model.learn(3 * model.steps_per_iteration)
+    assert fisher.TangentMap._recordings.get(model.policy), "the run did not replay a recording"
+    assert digest(model) == expected

@@ -1,0 +1,95 @@
+"""The learner at the paper's configuration: the outer step with eager and with recorded tangents, side by side.
+
+    python -m benchmarks.learner [--repeats 3] [--threads 2]
+
+Collects one meta-batch of the paper's configuration (20 tasks x 10 episodes x 150 steps, two phases; worker
+processes), then times ``MAMLTRPO._outer_step`` on it ``--repeats`` times each way, alternating: with the
+forward-mode pass of each Fisher-vector product run by ``torch.func.jvp`` (eager) and replayed from a
+recording (:class:`sb3_maml.maml_trpo.fisher.TangentMap`, the default at this size; its one-time recording is
+printed apart). Both give bitwise the same step (checked here). Also printed: the matrix-product FLOPs of one
+Fisher-vector product, counted by torch's profiler, and the rate of a batched product of the policy's largest
+layer, which together give the compute floor of the 12 products an outer step takes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import torch as th
+from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.logger import configure
+from torch.profiler import profile
+
+from sb3_maml import MAMLTRPO
+from sb3_maml.maml_trpo import fisher, trust_region
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=3, help="outer steps timed each way (default 3)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads of the outer step (default 2)")
+    args = parser.parse_args()
+    model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=2)
+    model.set_logger(configure(None, []))
+    total, callback = model._setup_learn(model.steps_per_iteration, CallbackList([]))
+    model.collect_rollouts(model.env, callback, None, model.n_steps)
+    model.sampler.close()
+    phases, state = list(model._phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
+    th.set_num_threads(args.threads)
+
+    def outer_step(record: bool) -> tuple[float, th.Tensor]:
+        fisher.TRACE_MIN_SAMPLES = 0 if record else 10**12
+        model.policy.load_state_dict(state)
+        model._phases = phases
+        th.manual_seed(0)  # the conjugate-gradient solver's start
+        start = time.perf_counter()
+        model._outer_step()
+        seconds = time.perf_counter() - start
+        return seconds, trust_region.flatten([p.detach().clone() for p in model.policy.parameters()])
+
+    outer_step(False)  # warm-up: thread pool, allocator
+    start = time.perf_counter()
+    outer_step(True)
+    first_recorded = time.perf_counter() - start
+    times: dict[bool, list[float]] = {False: [], True: []}
+    results = {}
+    for _ in range(args.repeats):
+        for record in (False, True):
+            seconds, results[record] = outer_step(record)
+            times[record].append(seconds)
+    eager, recorded = statistics.median(times[False]), statistics.median(times[True])
+    print(f"outer step, median of {args.repeats}, {args.threads} threads:")
+    print(f"  eager tangents     {eager:6.2f} s  ({' '.join(f'{t:.2f}' for t in times[False])})")
+    print(f"  recorded tangents  {recorded:6.2f} s  ({' '.join(f'{t:.2f}' for t in times[True])}): {eager / recorded:.2f}x")
+    print(f"  first outer step with recording (records once per run): {first_recorded:.2f} s")
+    print(f"  same parameters after the step: {bool(th.equal(results[False], results[True]))}")
+
+    post = phases[-1]
+    own = dict(model.policy.named_parameters())
+    like = [own[n] for n in model._actor_names]
+    theta = trust_region.flatten([p.detach() for p in like])
+    outputs = fisher.AdaptedOutputs(
+        model.policy, model._actor_names, like, model._adapted_names, phases[:-1], post.observations, 0.1, True
+    )
+    product = fisher.fisher_vector_product(outputs, theta, 1e-5, record=True)
+    vector = th.ones_like(theta)
+    product(vector)
+    with profile(with_flops=True) as prof:
+        product(vector)
+    flops = sum(e.flops for e in prof.key_averages() if e.flops)
+    x, w = th.randn(20, 1500, 100), th.randn(20, 100, 100)
+    th.bmm(x, w)
+    start = time.perf_counter()
+    for _ in range(50):
+        th.bmm(x, w)
+    rate = 2 * 20 * 1500 * 100 * 100 * 50 / (time.perf_counter() - start)
+    floor = 12 * flops / rate
+    print(f"one Fisher-vector product: {flops / 1e9:.1f} GFLOP of matrix products")
+    print(f"batched (20, 1500, 100) x (100, 100) products: {rate / 1e9:.0f} GFLOP/s on {args.threads} threads")
+    print(f"floor of 12 products at that rate: {floor:.2f} s (the recorded outer step is {recorded / floor:.1f}x it)")
+
+
+if __name__ == "__main__":
+    main()

@@ -10,6 +10,12 @@ between sampling and learner, env steps/s with its ratio to one stock Metaworld 
 (harmonic mean over the families, measured in the same run), and peak memory (the main process and all
 its descendants: workers, and Ray's own processes where it started them; from /proc's VmHWM).
 
+Then, for each run, where an iteration's seconds go: the workers' env stepping (Metaworld, the meta-env's
+wrappers, Monitor; with ``--split-env``, split further into physics, reward, observation and the rest by the
+shares of a cProfile of one worker-like collection, :mod:`benchmarks.sampler_profile`), the batched policy,
+the collection loop, transfers between processes and waiting (the sampling wall-clock minus the workers' mean
+busy time), and the learner. Worker seconds are per worker (summed over the workers, divided by their number).
+
 ``--sampler`` compares backends: ``process`` (ProcessSampler), ``ray`` (RaySampler on a local Ray it
 starts) and ``ray-cluster`` (RaySampler on a two-node ``ray.cluster_utils.Cluster`` on this machine, one
 CPU per worker spread over the nodes; its start-up includes the cluster's). With more than one, a last
@@ -99,10 +105,14 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
     model.sampler  # noqa: B018  # starts the workers: part of start-up
     startup = time.perf_counter() - start
     sampling, learner = [], []
+    parts = {"env": 0.0, "policy": 0.0, "loop": 0.0}
     for _ in range(iterations):
         t = time.perf_counter()
         model.collect_rollouts(model.env, callback, None, model.n_steps)
         sampling.append(time.perf_counter() - t)
+        for phase in model._phases:
+            for key in parts:
+                parts[key] += phase.rollouts.seconds.get(key, 0.0)
         t = time.perf_counter()
         model.train()
         learner.append(time.perf_counter() - t)
@@ -128,6 +138,7 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
                 "steps": steps,
                 "peak_memory_mb": memory,
                 "digest": digest.hexdigest()[:12],
+                "worker_s": parts,
             }
         )
     )
@@ -144,6 +155,11 @@ def main() -> None:
         choices=SAMPLERS,
         default=["process"],
         help="backends to compare (default process; ray and ray-cluster need the ray extra)",
+    )
+    parser.add_argument(
+        "--split-env",
+        action="store_true",
+        help="split the workers' env time by the shares of a profiled collection (about a minute more)",
     )
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -173,8 +189,38 @@ def main() -> None:
                 f"{100 * r['learner_s'] / total:>9.0f}%{rate:>9,.0f}{rate / one_env:>10.2f}"
                 f"{r['peak_memory_mb']:>9.0f}"
             )
+    shares = env_shares() if args.split_env else None
+    print_breakdown(results, args.iterations, shares)
     if len(args.sampler) > 1 and "process" in args.sampler:
         print_ratios(results, args.sampler, args.workers, args.iterations)
+
+
+def env_shares() -> dict[str, float]:
+    """The env rows of a profiled worker-like collection, as shares of their sum."""
+    from benchmarks.sampler_profile import ENV_ROWS, profile_collection
+
+    rows = profile_collection(1500, 10)[0]
+    total = sum(rows[name] for name in ENV_ROWS)
+    return {name: rows[name] / total for name in ENV_ROWS}
+
+
+def print_breakdown(results: Results, n: int, shares: dict[str, float] | None) -> None:
+    """Where an iteration's seconds go, per run (per iteration, start-up apart)."""
+    print(f"where an iteration's seconds go (mean of {n}; worker seconds per worker)")
+    for (sampler, workers), r in results.items():
+        parts = {k: v / workers / n for k, v in r["worker_s"].items()}
+        sampling, learner = r["sampling_s"] / n, r["learner_s"] / n
+        rows = {"env (workers)": parts["env"]}
+        if shares is not None:
+            rows.update({f"  {name}": parts["env"] * share for name, share in shares.items()})
+        rows["policy (workers)"] = parts["policy"]
+        rows["collection loop (workers)"] = parts["loop"]
+        rows["transfers and waiting"] = sampling - sum(parts.values())
+        rows["learner"] = learner
+        total = sampling + learner
+        print(f"  {sampler}, {workers} worker(s): {total:.1f} s per iteration")
+        for name, seconds in rows.items():
+            print(f"    {name:44}{seconds:>7.2f} s{100 * seconds / total:>6.1f}%")
 
 
 Results = dict[tuple[str, int], dict[str, Any]]

@@ -64,14 +64,40 @@ def _mujoco_under(stats: dict[tuple[str, int, str], Any], parents: set[str]) -> 
     return total
 
 
+ENV_ROWS = (
+    "physics (MuJoCo calls)",
+    "reward (evaluate_state)",
+    "observation (_get_obs)",
+    "rest of the Metaworld step",
+    "resets (all layers), without MuJoCo",
+    "ML10MetaEnv around the step",
+    "wrappers (EpisodeSuccess, TimeLimit, ...)",
+    "Monitor",
+)
+"""The rows of :func:`profile_collection` that are the env's (the others are the policy and the loop)."""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1500, help="steps per env column (default 1500)")
     parser.add_argument("--envs", type=int, default=10, help="env columns, one task each (default 10)")
     parser.add_argument("--top", type=int, default=0, help="also print cProfile's top N functions by own time")
     args = parser.parse_args()
+    rows, wall, profile = profile_collection(args.steps, args.envs)
+    total = sum(rows.values())
+    steps = args.steps * args.envs
+    print(f"{steps} env steps in {wall:.2f} s wall-clock ({steps / wall:.0f} steps/s, profiled: {total:.2f} s)")
+    for name, seconds in rows.items():
+        print(f"{name:44}{seconds:>8.2f} s{100 * seconds / total:>7.1f}%")
+    if args.top:
+        pstats.Stats(profile).sort_stats("tottime").print_stats(args.top)
+
+
+def profile_collection(steps: int, n_envs: int) -> tuple[dict[str, float], float, cProfile.Profile]:
+    """Profile one worker-like collection; :return: seconds per row (they sum to the profiled collection),
+    the wall-clock, and the profile."""
     th.set_num_threads(1)
-    envs = DummyVecEnv([_made] * args.envs)
+    envs = DummyVecEnv([_made] * n_envs)
     policy = ActorCriticPolicy(
         envs.observation_space,
         envs.action_space,
@@ -80,20 +106,20 @@ def main() -> None:
         activation_fn=th.nn.Tanh,
     )
     names = adaptation.actor_parameter_names(policy)
-    params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), args.envs)
+    params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), n_envs)
     meta_env = envs.envs[0].unwrapped
     meta_env.reset(seed=0)
     for column in envs.envs:  # every family's Metaworld env in every column, as a worker has after a few iterations
         for family in meta_env.families:
             column.unwrapped._metaworld_env(family)
     sampler = VecEnvSampler(envs, policy)
-    sampler.collect(meta_env.sample_tasks(args.envs), params, args.steps, _continue, seed=0)
+    sampler.collect(meta_env.sample_tasks(n_envs), params, steps, _continue, seed=0)
     # New tasks, as in the next meta-iteration (the collection reseeded the env that sample_tasks draws from).
-    tasks = ml10_gym.tasks.sample_tasks(meta_env.families, args.envs, np.random.default_rng(1), 0)
+    tasks = ml10_gym.tasks.sample_tasks(meta_env.families, n_envs, np.random.default_rng(1), 0)
     profile = cProfile.Profile()
     start = time.perf_counter()
     profile.enable()
-    sampler.collect(tasks, params, args.steps, _continue, seed=100)
+    sampler.collect(tasks, params, steps, _continue, seed=100)
     profile.disable()
     wall = time.perf_counter() - start
     stats = pstats.Stats(profile).stats  # type: ignore[attr-defined]
@@ -132,12 +158,8 @@ def main() -> None:
         "policy (torch)": policy_time,
     }
     rows["bookkeeping (the rest of the loop)"] = total - sum(rows.values())
-    steps = args.steps * args.envs
-    print(f"{steps} env steps in {wall:.2f} s wall-clock ({steps / wall:.0f} steps/s, profiled: {total:.2f} s)")
-    for name, seconds in rows.items():
-        print(f"{name:44}{seconds:>8.2f} s{100 * seconds / total:>7.1f}%")
-    if args.top:
-        pstats.Stats(profile).sort_stats("tottime").print_stats(args.top)
+    envs.close()
+    return rows, wall, profile
 
 
 def _made() -> gym.Env:

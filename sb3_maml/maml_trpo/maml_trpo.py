@@ -323,6 +323,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 params = self._finite_or_previous(self._inner_step(params, self._phases[-1]), params)
         self._record_meta_statistics()
         self.logger.record("time/sample_s", time.perf_counter() - start)
+        for part in ("env", "policy", "loop"):  # summed over the processes that stepped (Rollouts.seconds)
+            self.logger.record(f"time/sample_{part}_s", sum(p.rollouts.seconds.get(part, 0.0) for p in self._phases))
         self.logger.record("time/sampler_restarts", self.sampler.restarts)
         return True
 

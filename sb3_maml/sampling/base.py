@@ -32,6 +32,9 @@ class Rollouts:
     episode_successes: list[list[float]] = field(default_factory=list)  # 1.0 if any step succeeded
     task_names: list[str | None] = field(default_factory=list)  # info["task_name"] where the env gives one
     unstable_steps: int = 0  # steps whose observation was not finite or whose info said "sim_unstable"
+    seconds: dict[str, float] = field(default_factory=dict)
+    """Where the collection's time went, summed over the processes that stepped: ``"env"`` (the VecEnv's steps
+    and resets), ``"policy"`` (the batched policy), ``"loop"`` (the rest of the collection loop)."""
 
     @property
     def n_tasks(self) -> int:
@@ -47,6 +50,7 @@ class Rollouts:
             episode_successes=[s for p in parts for s in p.episode_successes],
             task_names=[n for p in parts for n in p.task_names],
             unstable_steps=sum(p.unstable_steps for p in parts),
+            seconds={k: sum(p.seconds.get(k, 0.0) for p in parts) for k in {k for p in parts for k in p.seconds}},
         )
 
 

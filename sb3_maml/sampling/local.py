@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -65,10 +66,13 @@ class VecEnvSampler:
             episode_successes=[[] for _ in tasks],
             task_names=[None for _ in tasks],
         )
+        start = time.perf_counter()
+        out.seconds = {"env": 0.0, "policy": 0.0}
         for first in range(0, n_tasks, n_envs):
             columns = slice(first, first + n_envs)
             wave_params = {k: v[columns] for k, v in params.items()}
             self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first, deterministic)
+        out.seconds["loop"] = time.perf_counter() - start - out.seconds["env"] - out.seconds["policy"]
         return out
 
     def _collect_wave(
@@ -86,7 +90,9 @@ class VecEnvSampler:
         for j, task in enumerate(tasks):
             env.env_method("set_task", task, indices=[j])
         env.seed(seed)  # column j resets with seed + j: the task's own stream
+        clock = time.perf_counter()
         obs = env.reset()  # the tasks take effect at this reset
+        env_seconds, policy_seconds, stopped = time.perf_counter() - clock, 0.0, False
         discrete = isinstance(env.action_space, spaces.Discrete)
         noise_shape = (int(env.action_space.n),) if discrete else tuple(env.action_space.shape or ())  # type: ignore[attr-defined]
         noise = action_noise(n_envs, n_steps, noise_shape, seed)
@@ -97,6 +103,7 @@ class VecEnvSampler:
         if gaussian:
             std = params["log_std"].exp().unsqueeze(1)  # (envs, 1, A)
         for step in range(n_steps):
+            clock = time.perf_counter()
             with th.no_grad():
                 obs_tensor = th.as_tensor(obs, device=self.policy.device).unsqueeze(1)  # (envs, 1, *obs)
                 step_noise = noise[:, step].unsqueeze(1).to(self.policy.device)
@@ -117,7 +124,10 @@ class VecEnvSampler:
                 env_actions = np.clip(actions_np, env.action_space.low, env.action_space.high)
             else:
                 env_actions = actions_np.reshape(n_envs).astype(np.int64)
+            stepped = time.perf_counter()
             new_obs, rewards, dones, infos = step_envs(env, env_actions)
+            policy_seconds += stepped - clock
+            env_seconds += time.perf_counter() - stepped
             finite = np.isfinite(new_obs).reshape(n_envs, -1).all(axis=1)
             for column in np.flatnonzero(~finite | np.array([bool(i.get("sim_unstable")) for i in infos])):
                 out.unstable_steps += 1
@@ -142,8 +152,13 @@ class VecEnvSampler:
                     running_return[j] = running_success[j] = 0.0
             episode_start = dones.astype(np.float32)
             obs = new_obs
-            if not on_step(n_envs, infos, dones):
-                raise StopCollection
+            stopped = not on_step(n_envs, infos, dones)
+            if stopped:
+                break
+        out.seconds["env"] += env_seconds
+        out.seconds["policy"] += policy_seconds
+        if stopped:
+            raise StopCollection
 
     def close(self) -> None:
         self.env.close()

@@ -254,3 +254,20 @@ def test_deterministic_collection_takes_the_mode_and_its_log_prob_when_asked(env
         greedy.log_probs, adaptation.log_prob(dist, th.as_tensor(greedy.actions)).detach().numpy(), rtol=1e-5, atol=1e-5
     )
     assert not np.array_equal(sampled.actions, greedy.actions)  # the default still samples
+
+
+def test_iterations_log_where_the_sampling_time_went_summed_over_workers() -> None:
+    from stable_baselines3.common.logger import configure
+
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **{**TINY, "n_workers": 2})
+    model.set_logger(configure(None, []))
+    _, callback = model._setup_learn(model.steps_per_iteration, None)
+    model.collect_rollouts(model.env, callback, None, model.n_steps)
+    parts = [phase.rollouts.seconds for phase in model._phases]
+    assert all(set(p) == {"env", "policy", "loop"} and min(p.values()) >= 0 for p in parts)
+    assert all(p["env"] > 0 and p["policy"] > 0 for p in parts)
+    logged = model.logger.name_to_value
+    assert logged["time/sample_env_s"] == pytest.approx(sum(p["env"] for p in parts))
+    # two workers step at once: their seconds may add up to more than the wall-clock, never to more than twice it
+    assert sum(logged[f"time/sample_{k}_s"] for k in ("env", "policy", "loop")) <= 2 * logged["time/sample_s"]
+    model.sampler.close()

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 import ml10_gym
-from sb3_maml.cli import _config, build_parser, main
+from sb3_maml.cli import build_parser, main
+from sb3_maml.cli.options import run_config
 from sb3_maml.experiment import ExperimentConfig
 from sb3_maml.reporting.report import FIGURES
 
@@ -119,7 +120,7 @@ def test_bad_flags_are_refused_with_the_reason(argv: list[str], message: str, ca
 @pytest.mark.parametrize("command", ["train", "reproduce"])
 def test_deterministic_flag_reaches_the_configuration_when_given(command: str) -> None:
     def config(*flags: str) -> ExperimentConfig:
-        return _config(build_parser().parse_args([command, "--out", "x", *flags]))
+        return run_config(build_parser().parse_args([command, "--out", "x", *flags]))
 
     assert config().deterministic_eval is False  # the paper's protocol
     assert config("--deterministic").deterministic_eval is True
@@ -158,7 +159,7 @@ def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given()
 
 def test_episode_length_flag_allows_metaworld_limit_when_given_it() -> None:
     args = build_parser().parse_args(["train", "--out", "x", "--max-episode-steps", str(ml10_gym.MAX_EPISODE_STEPS)])
-    assert _config(args).max_episode_steps == ml10_gym.MAX_EPISODE_STEPS
+    assert run_config(args).max_episode_steps == ml10_gym.MAX_EPISODE_STEPS
 
 
 def test_the_sampler_options_are_recorded_and_refused_when_they_do_not_fit(tmp_path: Path) -> None:

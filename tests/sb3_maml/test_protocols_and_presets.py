@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from sb3_maml import MAMLTRPO, adaptation
-from sb3_maml.cli import _config, build_parser
+from sb3_maml.cli import build_parser
+from sb3_maml.cli.options import run_config
 from sb3_maml.evaluation import (
     EVALUATION_SEED_OFFSET,
     AdaptationResult,
@@ -80,7 +81,7 @@ def test_unknown_protocol_is_refused_naming_the_allowed_ones(trained: MAMLTRPO) 
 
 
 def parsed(*argv: str) -> ExperimentConfig:
-    return _config(build_parser().parse_args(list(argv)))
+    return run_config(build_parser().parse_args(list(argv)))
 
 
 @pytest.mark.parametrize("command", ["train", "reproduce", "study"])

@@ -1,0 +1,205 @@
+"""``ml10-maml``: train, evaluate, reproduce the paper's experiment, and plot a run.
+
+ml10-maml reproduce --out runs/paper            # the whole experiment (paper configuration)
+ml10-maml reproduce --out runs/smoke --smoke    # the same pipeline in a few minutes
+ml10-maml train --out runs/a --iterations 50 --inner-lr 0.05
+ml10-maml evaluate runs/a/model.zip --out runs/a
+ml10-maml plot runs/a
+ml10-maml study --seeds 0 1 2 --out runs/study  # reproduce per seed, then IQM/mean with 95% intervals
+ml10-maml study --aggregate runs/study          # aggregate again (also of runs made elsewhere)
+ml10-maml video runs/a/model.zip --family door-close --out runs/a/videos
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import textwrap
+from collections.abc import Sequence
+from pathlib import Path
+
+from ml10_gym import MAX_EPISODE_STEPS
+from sb3_maml.cli.options import (
+    EPISODE_STEPS,
+    POSITIVE_INT,
+    evaluation_mode_options,
+    given_overrides,
+    no_video_option,
+    protocol_option,
+    run_config,
+    run_directory_options,
+    sampling_of,
+    sampling_options,
+    saved_model,
+    training_options,
+)
+from sb3_maml.cli.study import add_study_command, run_study
+from sb3_maml.cli.video import add_video_command, run_video
+from sb3_maml.experiment import CONFIGS
+from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
+
+EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
+FIGURES_EPILOG = "figures of a run directory (each drawn where its data is there):\n" + "\n".join(
+    textwrap.fill(line, 100, initial_indent="  ", subsequent_indent="      ", break_on_hyphens=False)
+    for line in figure_lines()
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ml10-maml",
+        description="MAML-TRPO on Meta-World ML10: the paper's experiment and its parts.",
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    train = commands.add_parser(
+        "train",
+        help="meta-train, with held-out evaluations, checkpoints and logs in --out",
+        description="Meta-train MAML-TRPO on ML10's training families.",
+    )
+    run_directory_options(train, "run directory (logs, checkpoints, model.zip)")
+    training_options(train)
+    sampling_options(train)
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help=f"the paper's whole experiment: train, evaluate, {len(RUN_FIGURES)} figures, tables",
+        description=textwrap.fill(
+            "Train with the paper's configuration, evaluate held-out adaptation over 0-3 steps against an "
+            "untrained baseline, and write the figures below, results.json and results.md into --out.",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run_directory_options(reproduce, "run directory")
+    reproduce.add_argument("--smoke", action="store_true", help="the same pipeline on a tiny budget (a few minutes)")
+    training_options(reproduce)
+    sampling_options(reproduce)
+    no_video_option(reproduce)
+
+    evaluate = commands.add_parser(
+        "evaluate",
+        help="held-out adaptation of a saved model over 0-3 steps, with the untrained baseline",
+        description=textwrap.fill(
+            "Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
+            "architecture; write final_evaluation.json and the figures below that it allows into --out.",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _evaluate_options(evaluate)
+    sampling_options(evaluate)
+    protocol_option(evaluate, default="ours")
+
+    plot = commands.add_parser(
+        "plot",
+        help="remake figures and tables from a run directory's logs",
+        description=textwrap.fill(
+            "Remake the figures below, results.json and results.md from the logs in RUN_DIR (a finished or an "
+            "interrupted run: a figure whose data is missing is skipped, and results.md says so).",
+            100,
+        ),
+        epilog=FIGURES_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    plot.add_argument("run_dir", type=Path, help="a directory written by train, reproduce or evaluate")
+    add_study_command(commands)
+    add_video_command(commands)
+    return parser
+
+
+def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
+    """``ml10-maml evaluate``'s options; their defaults are the paper configuration's final evaluation."""
+    paper = CONFIGS["paper"]
+    evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
+    evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
+    evaluate.add_argument(
+        "--env", default=paper.eval_env, help=f"held-out meta-env id (default {paper.eval_env}, the paper's)"
+    )
+    for flag, default, what in (
+        ("--adaptation-steps", paper.final_adaptation_steps, "gradient steps"),
+        ("--episodes", paper.eval_episodes, "episodes per task and step"),
+        ("--tasks", paper.final_test_tasks, "held-out tasks"),
+    ):
+        evaluate.add_argument(flag, type=POSITIVE_INT, default=default, help=f"{what} (default {default}, the paper's)")
+    evaluate.add_argument(
+        "--max-episode-steps",
+        type=EPISODE_STEPS,
+        default=paper.max_episode_steps,
+        help=f"episode length, 1-{MAX_EPISODE_STEPS} (default {paper.max_episode_steps}, the paper's)",
+    )
+    evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    evaluation_mode_options(evaluate, default=paper.deterministic_eval)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    log = logging.getLogger("ml10-maml")
+    try:
+        if args.command == "plot":
+            from sb3_maml.reporting.report import make_report
+
+            results = make_report(args.run_dir)
+            log.info("wrote %s and results.md/json in %s", ", ".join(results["figures"]), args.run_dir)
+        elif args.command == "evaluate":
+            _evaluate(args)
+        elif args.command == "study":
+            run_study(args)
+        elif args.command == "video":
+            run_video(args)
+        else:
+            from sb3_maml import experiment
+
+            resume = args.resume is not None
+            overrides = given_overrides(args)
+            if resume and (overrides or getattr(args, "smoke", False)):
+                raise ValueError(
+                    f"--resume continues a run with the configuration it was started with; drop "
+                    f"{', '.join('--' + k.replace('_', '-') for k in overrides) or '--smoke'}"
+                )
+            if resume:
+                config, seed = experiment.load_run(args.resume)
+                experiment.newest_checkpoint(args.resume / "checkpoints")  # fail now, not after set-up
+                out = args.resume
+            else:
+                config, seed, out = run_config(args), args.seed, args.out
+            progress, sampling = not args.no_progress_bar, sampling_of(args)
+            if args.command == "train":
+                experiment.train(out, config, seed, progress_bar=progress, resume=resume, sampling=sampling)
+            else:
+                experiment.reproduce(
+                    out, config, seed, progress, resume=resume, video=not args.no_video, sampling=sampling
+                )
+    except (FileNotFoundError, ValueError, TypeError, ImportError, RuntimeError) as error:
+        log.error("%s", error)
+        return 2
+    return 0
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from sb3_maml.experiment import final_evaluation
+    from sb3_maml.reporting.report import make_report
+
+    model = saved_model(args.model)
+    sampling_of(args).apply(model)
+    config = dataclasses.replace(
+        CONFIGS["paper"],
+        eval_env=args.env,
+        final_adaptation_steps=args.adaptation_steps,
+        eval_episodes=args.episodes,
+        final_test_tasks=args.tasks,
+        max_episode_steps=args.max_episode_steps,
+        num_inner_steps=model.num_inner_steps,
+        deterministic_eval=args.deterministic_eval,
+        protocol=args.protocol,
+    )
+    args.out.mkdir(parents=True, exist_ok=True)
+    final_evaluation(model, args.out, config, args.seed, include_train=False)
+    make_report(args.out)

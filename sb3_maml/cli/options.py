@@ -1,0 +1,214 @@
+"""The options that several ``ml10-maml`` subcommands share, and reading them back into a configuration."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from ml10_gym import MAX_EPISODE_STEPS
+from sb3_maml.baselines import BASELINES
+from sb3_maml.evaluation import PROTOCOLS
+from sb3_maml.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
+
+if TYPE_CHECKING:
+    from sb3_maml.maml_trpo import MAMLTRPO
+
+
+def number(kind: type, low: float, high: float | None = None, above_low: bool = False) -> Callable[[str], float]:
+    """An argparse type: ``kind`` in [low, high] (or (low, high] with ``above_low``), with a clear message."""
+
+    def parse(text: str) -> float:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected {'an integer' if kind is int else 'a number'}, got {text!r}"
+            ) from None
+        if (value <= low if above_low else value < low) or (high is not None and value > high):
+            bound = f"> {low}" if above_low else f">= {low}"
+            raise argparse.ArgumentTypeError(f"must be {bound}{'' if high is None else f' and <= {high}'}, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+POSITIVE_INT = number(int, 1)
+POSITIVE_FLOAT = number(float, 0.0, above_low=True)
+EPISODE_STEPS = number(int, 1, MAX_EPISODE_STEPS)
+
+
+def training_options(parser: argparse.ArgumentParser) -> None:
+    """``--config``, ``--preset``, ``--seed`` and options for the fields of :class:`ExperimentConfig`, whose defaults
+    are None so that :func:`given_overrides` sees only those given."""
+    paper = CONFIGS["paper"]
+    group = parser.add_argument_group("training (defaults: the paper's configuration)")
+    group.add_argument(
+        "--config",
+        choices=sorted(CONFIGS),
+        default="paper",
+        help="base configuration: 'paper' (300 iterations, ~18M env steps) or 'smoke' (minutes)",
+    )
+    group.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        help="named changes over --config: 'paper' (default) keeps the paper's configuration exactly; 'tuned' is "
+        f"what won the baseline comparison ({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); "
+        "options given as well override it",
+    )
+    group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
+    group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
+    group.add_argument(
+        "--meta-batch-size", type=POSITIVE_INT, help=f"tasks per iteration (paper: {paper.meta_batch_size})"
+    )
+    group.add_argument(
+        "--episodes-per-task",
+        type=POSITIVE_INT,
+        help=f"episodes per task before and after adaptation (paper: {paper.episodes_per_task})",
+    )
+    group.add_argument(
+        "--max-episode-steps",
+        type=EPISODE_STEPS,
+        help=f"episode length, 1-{MAX_EPISODE_STEPS} (paper: {paper.max_episode_steps})",
+    )
+    group.add_argument("--inner-lr", type=POSITIVE_FLOAT, help=f"inner step size (paper: {paper.inner_lr})")
+    group.add_argument("--num-inner-steps", type=POSITIVE_INT, help=f"inner steps (paper: {paper.num_inner_steps})")
+    group.add_argument("--target-kl", type=POSITIVE_FLOAT, help=f"outer KL bound (paper: {paper.target_kl})")
+    group.add_argument(
+        "--first-order", action="store_true", default=None, help="first-order MAML (paper: second order)"
+    )
+    group.add_argument(
+        "--baseline",
+        choices=BASELINES,
+        help="advantage baseline: 'value' the policy's (32, 32) value net fitted after each outer step (paper), "
+        "'linear' a per-task linear feature baseline, 'fitted_value' a value MLP with a time feature fitted on "
+        "each phase's data before its advantages",
+    )
+    group.add_argument(
+        "--eval-freq",
+        type=POSITIVE_INT,
+        help=f"held-out evaluation every N iterations (default {paper.eval_freq})",
+    )
+    group.add_argument(
+        "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
+    )
+    group.add_argument(
+        "--eval-episodes",
+        type=POSITIVE_INT,
+        help=f"episodes per held-out task and adaptation step in those evaluations (default {paper.eval_episodes})",
+    )
+    evaluation_mode_options(group, default=None)
+    protocol_option(group, default=None)
+    group.add_argument(
+        "--checkpoint-freq",
+        type=POSITIVE_INT,
+        help=f"checkpoint every N iterations (default {paper.checkpoint_freq})",
+    )
+    group.add_argument("--no-progress-bar", action="store_true", help="no progress bar (e.g. for batch jobs)")
+
+
+def evaluation_mode_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: bool | None) -> None:
+    """``--deterministic`` / ``--stochastic``: how evaluations act (into ``ExperimentConfig.deterministic_eval``)."""
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--deterministic",
+        dest="deterministic_eval",
+        action="store_const",
+        const=True,
+        default=default,
+        help="evaluations report episodes acting with the adapted policies' means (the inner steps still adapt "
+        "on sampled episodes)",
+    )
+    mode.add_argument(
+        "--stochastic",
+        dest="deterministic_eval",
+        action="store_const",
+        const=False,
+        help="evaluations report the sampled episodes, as the paper's protocol does (default)",
+    )
+
+
+def sampling_options(parser: argparse.ArgumentParser) -> None:
+    """``--sampler``, ``--n-workers``, ``--ray-address``: how meta-batches are collected (never the results)."""
+    group = parser.add_argument_group("sampling (changes speed, never results; allowed with --resume)")
+    group.add_argument(
+        "--sampler",
+        choices=SAMPLERS,
+        default="auto",
+        help="auto: worker processes with more than one worker, else in this process (default); process: worker "
+        "processes; ray: Ray actors on a local Ray or a cluster (needs the 'ray' extra)",
+    )
+    group.add_argument(
+        "--n-workers", type=POSITIVE_INT, help="worker processes or Ray actors (default: the usable cores)"
+    )
+    group.add_argument(
+        "--ray-address",
+        help="with --sampler ray: 'auto' joins the cluster `ray start` runs here, 'ray://host:port' a remote one; "
+        "default: start a local Ray",
+    )
+
+
+def sampling_of(args: argparse.Namespace) -> Sampling:
+    """The sampling that :func:`sampling_options` asked for."""
+    return Sampling(args.sampler, args.n_workers, args.ray_address)
+
+
+def protocol_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, default: str | None) -> None:
+    """``--protocol``: the final evaluation's protocol (into ``ExperimentConfig.protocol``)."""
+    parser.add_argument(
+        "--protocol",
+        choices=PROTOCOLS,
+        default=default,
+        help="final evaluation protocol: 'ours' (each task's episodes of each step, the paper's; default) or "
+        "'metaworld_plus' (adapt on 10 episodes per step, report 3 separate ones, per held-out goal, as "
+        "metaworld.evaluation does but counting each task's own episodes once)",
+    )
+
+
+def run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--out`` (a new run directory, helped as ``what``) or ``--resume DIR``, one of them required."""
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--out", type=Path, help=what)
+    where.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="continue the run in DIR from its newest checkpoint, with the configuration and seed it was started with",
+    )
+
+
+def given_overrides(args: argparse.Namespace) -> dict[str, object]:
+    """The configuration fields given on the command line."""
+    fields = dataclasses.fields(ExperimentConfig)
+    return {f.name: getattr(args, f.name) for f in fields if getattr(args, f.name, None) is not None}
+
+
+def run_config(args: argparse.Namespace) -> ExperimentConfig:
+    """The configuration asked for: ``--config`` (or ``--smoke``), then ``--preset``, then the options given."""
+    base = with_preset(CONFIGS["smoke" if getattr(args, "smoke", False) else args.config], args.preset or "paper")
+    return dataclasses.replace(base, **given_overrides(args))  # type: ignore[arg-type]
+
+
+def no_video_option(parser: argparse.ArgumentParser) -> None:
+    """``--no-video``: skip the adaptation videos that ``reproduce`` (and each seed of a study) renders at the end."""
+    parser.add_argument(
+        "--no-video",
+        action="store_true",
+        help="skip the adaptation videos of the held-out families at the end (they need the 'video' extra and a "
+        "GL backend)",
+    )
+
+
+def saved_model(path: Path) -> MAMLTRPO:
+    """The model saved at ``path`` by :meth:`MAMLTRPO.save`.
+
+    :raises FileNotFoundError: if there is no file there.
+    """
+    from sb3_maml.maml_trpo import MAMLTRPO
+
+    if not path.is_file():
+        raise FileNotFoundError(f"no model file at {path}")
+    return MAMLTRPO.load(path)

@@ -1,5 +1,5 @@
 """Callbacks: MetaEvalCallback (held-out adaptation every few meta-iterations, logged and kept for the figures)
-and the progress bar ``learn(progress_bar=True)`` shows."""
+and the progress bar ``learn(progress_bar=True)`` shows (:func:`with_progress_bar`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
-from stable_baselines3.common.callbacks import BaseCallback, ProgressBarCallback
+from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback, ProgressBarCallback
+from stable_baselines3.common.type_aliases import MaybeCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml.checkpoints import write_json_atomic
@@ -163,3 +164,11 @@ class MetaProgressBarCallback(ProgressBarCallback):
             pbar.refresh()
             pbar.close()
             del self.pbar
+
+
+def with_progress_bar(callback: MaybeCallback, bar: MetaProgressBarCallback) -> list[BaseCallback]:
+    """``callback`` (None, a callback, a function or a list of them) as a list of callbacks, ``bar`` last: what
+    ``learn(progress_bar=True)`` hands SB3 instead of its own bar (which would count the training env's
+    ``num_envs`` per sampler step, not the tasks stepped)."""
+    given = callback if isinstance(callback, list) else [] if callback is None else [callback]
+    return [*(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given), bar]

@@ -1,4 +1,5 @@
-"""Checkpoints that survive a crash, and resuming a run directory from its newest one.
+"""Checkpoints that survive a crash, resuming a run directory from its newest one, and loading a damaged model file
+as an error that says so (:func:`load_intact`).
 
 A checkpoint is the model's zip (policy, optimizer, value function, iteration count, and every random
 state: torch, numpy, Python, the task stream and the per-task sampling stream). It is written to a
@@ -11,13 +12,16 @@ missing rows.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
+import pickle
 import re
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
@@ -26,6 +30,8 @@ if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
 
 CHECKPOINT_PATTERN = re.compile(r"maml_(\d+)_iterations\.zip$")
+
+LoadedT = TypeVar("LoadedT")
 
 
 def checkpoint_path(directory: Path, iteration: int) -> Path:
@@ -76,6 +82,26 @@ def _fsync(path: str | Path) -> None:
         os.fsync(descriptor)
     finally:
         os.close(descriptor)
+
+
+def load_intact(
+    load: Callable[..., LoadedT], path: str | Path | io.BufferedIOBase, *args: Any, **kwargs: Any
+) -> LoadedT:
+    """``load(path, *args, **kwargs)`` (SB3's ``load``), with a truncated or corrupted model file reported as such.
+
+    :raises ValueError: if the file is not a zip, or reading it fails as a damaged file does, naming the file and
+        the reader's error.
+    """
+    if isinstance(path, (str, Path)) and Path(path).is_file() and not zipfile.is_zipfile(path):
+        raise ValueError(f"cannot load a MAMLTRPO model from {path}: the file is truncated or corrupted (not a zip)")
+    try:
+        return load(path, *args, **kwargs)
+    except (zipfile.BadZipFile, EOFError, pickle.UnpicklingError, KeyError, RuntimeError) as error:
+        where = path if isinstance(path, (str, Path)) else "the given file object"
+        raise ValueError(
+            f"cannot load a MAMLTRPO model from {where}: the file is truncated or corrupted "
+            f"({type(error).__name__}: {error})"
+        ) from error
 
 
 def newest_checkpoint(directory: Path) -> Path:

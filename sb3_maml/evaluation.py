@@ -34,7 +34,7 @@ from sb3_maml.adaptation import Params
 from sb3_maml.global_state import preserved_global_rngs
 from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
 from sb3_maml.sampling import Rollouts, Sampler, VecEnvSampler, make_sampler
-from sb3_maml.task_stream import seeded_source
+from sb3_maml.task_stream import sample_eval_tasks
 from sb3_maml.validation import check_int
 
 if TYPE_CHECKING:
@@ -126,16 +126,6 @@ class AdaptationResult:
         )
 
 
-def sample_eval_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
-    """``n_tasks`` tasks from the env (a VecEnv's first sub-env), reproducibly for a seed."""
-    if isinstance(env, VecEnv):
-        if seed is not None:
-            env.seed(seed)
-            env.reset()  # applies the seed to the sub-envs' np_random
-        return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
-    return list(seeded_source(env, seed).sample_tasks(n_tasks))  # the VecEnv's seed and reset, on one env
-
-
 def single_env(env: gym.Env | VecEnv | str) -> gym.Env | VecEnv:
     """An id made into an env, a one-env DummyVecEnv unwrapped to its env; other VecEnvs as they are.
 
@@ -219,7 +209,7 @@ def _adaptation_rollouts(
     seed: int | None,
     deterministic: bool,
 ) -> tuple[list[Rollouts], Params]:
-    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
+    params = model._initial_params(len(tasks))
     steps = n_steps or model.n_steps
     base = model._task_stream.phase_seed() if seed is None else seed
     last = model.num_inner_steps if num_steps is None else num_steps
@@ -273,7 +263,7 @@ def metaworld_plus_rollouts(
     """
     sampler = VecEnvSampler(vec_env, model.policy)
     limit = episode_limit(vec_env)
-    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), len(tasks))
+    params = model._initial_params(len(tasks))
     reported = []
     for step in range(num_steps + 1):
         seed_k = phase_seed(seed, step)

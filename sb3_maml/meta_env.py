@@ -86,6 +86,19 @@ def check_meta_vec_env(env: gym.Env | VecEnv) -> None:
         check_meta_env(env)
 
 
+def given_meta_env(env: gym.Env | VecEnv | str | None) -> gym.Env | VecEnv | None:
+    """What a user passed as a model's env: an id made into an env (with ``gym.make``, not SB3's ``maybe_make_env``,
+    which asks for rgb_array rendering), checked to be a meta-env; None stays None.
+
+    :raises TypeError: if it is not a meta-env (:func:`check_meta_vec_env`).
+    """
+    if isinstance(env, str):
+        env = gym.make(env)
+    if env is not None:
+        check_meta_vec_env(env)
+    return env
+
+
 def episode_limit(env: gym.Env | VecEnv) -> int:
     """The ``max_episode_steps`` of the env's TimeLimit (a VecEnv's: its first sub-env's).
 

@@ -1,18 +1,22 @@
-"""Where a run's tasks and phase seeds come from: one object that owns both streams and saves with the model.
+"""Where a run's tasks and phase seeds come from: one object that owns both streams and saves with the model, and
+the same draw for evaluations.
 
 Tasks are drawn from a meta-env that is never stepped, reset once with the seed (:func:`seeded_source`), so they
 do not depend on how, or by which sampler, the envs that run them are stepped; evaluations draw theirs the same
-way from the held-out env. Phase seeds (each phase's env resets and action noise) come from
-``numpy.random.default_rng(seed)``.
+way from the held-out env (:func:`sample_eval_tasks`). The sub-envs of a VecEnv that is not a DummyVecEnv live
+elsewhere (other processes): tasks come from its first sub-env then (:func:`first_sub_env_tasks`). Phase seeds
+(each phase's env resets and action noise) come from ``numpy.random.default_rng(seed)``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_maml.sampling import vec_env_factory
 
 PHASE_SEEDS = 2**31 - 2**20
 """Phase seeds are drawn below this, so that ``seed + task index`` stays a valid 32-bit seed."""
@@ -24,6 +28,21 @@ def seeded_source(env: gym.Env, seed: int | None) -> Any:
     if seed is not None:
         env.reset(seed=seed)
     return env.unwrapped
+
+
+def first_sub_env_tasks(env: VecEnv, n_tasks: int) -> list[Any]:
+    """``n_tasks`` tasks from the ``sample_tasks`` of a VecEnv's first sub-env."""
+    return list(env.env_method("sample_tasks", n_tasks, indices=[0])[0])
+
+
+def sample_eval_tasks(env: gym.Env | VecEnv, n_tasks: int, seed: int | None) -> list[Any]:
+    """``n_tasks`` tasks from the env (a VecEnv's first sub-env), reproducibly for a seed."""
+    if isinstance(env, VecEnv):
+        if seed is not None:
+            env.seed(seed)
+            env.reset()  # applies the seed to the sub-envs' np_random
+        return first_sub_env_tasks(env, n_tasks)
+    return list(seeded_source(env, seed).sample_tasks(n_tasks))  # the VecEnv's seed and reset, on one env
 
 
 class TaskStream:
@@ -38,10 +57,13 @@ class TaskStream:
         self._source: Any = None
         self._source_state: dict[str, Any] | None = None  # the source's generator state, kept when pickled
 
-    def tasks(self, n_tasks: int, make_source: Callable[[], gym.Env]) -> list[Any]:
-        """``n_tasks`` tasks from the source env, built with ``make_source`` on first use."""
+    def tasks(self, n_tasks: int, env: VecEnv) -> list[Any]:
+        """``n_tasks`` tasks of the training ``env``: from the stream's source, a copy of a DummyVecEnv's env built on
+        first use and never stepped; for another VecEnv, from its first sub-env (:func:`first_sub_env_tasks`)."""
+        if not isinstance(env, DummyVecEnv):
+            return first_sub_env_tasks(env, n_tasks)
         if self._source is None:
-            self._source = seeded_source(make_source(), self.seed)
+            self._source = seeded_source(vec_env_factory(env)(), self.seed)
             if self._source_state is not None:  # a loaded model continues its stream
                 self._source.np_random.bit_generator.state = self._source_state
         return list(self._source.sample_tasks(n_tasks))

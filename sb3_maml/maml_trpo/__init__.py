@@ -1,6 +1,12 @@
 """MAML-TRPO: Model-Agnostic Meta-Learning (Finn et al., 2017) with a trust-region outer step (Schulman et al.,
 2015), as an SB3 ``OnPolicyAlgorithm`` (:class:`MAMLTRPO`).
 
+Papers: Finn, Abbeel & Levine, "Model-Agnostic Meta-Learning for Fast Adaptation of Deep Networks" (ICML 2017,
+https://arxiv.org/abs/1703.03400); Schulman et al., "Trust Region Policy Optimization" (ICML 2015,
+https://arxiv.org/abs/1502.05477). The defaults follow the ML10 evaluation of Atamuradov ("Evaluating MAML on
+MetaWorld ML10"): 20 tasks per meta-batch, 10 episodes per task, one inner policy-gradient step of size 0.1,
+KL bound 0.01.
+
 One meta-iteration (one ``collect_rollouts`` and one ``train``):
 
 1. sample ``meta_batch_size`` tasks from the env (``env.unwrapped.sample_tasks``);
@@ -21,6 +27,18 @@ x 10 episodes x 150 steps x 2 phases are ``total_timesteps=18_000_000``.
 The inner step adapts the policy MLP, the action head and ``log_std`` (``adapt_log_std=False`` keeps
 ``log_std`` out of it; the outer step always trains it); the value network is never adapted.
 Episodes cut by the time limit are treated as over, without bootstrapping, as in garage's MAML-TRPO.
+
+Baselines (``baseline``, :mod:`sb3_maml.baselines`): ``"value"`` is the policy's value network, fitted after each
+iteration, and the only one that trains it; ``"linear"`` a linear feature baseline refitted on each task's data,
+as in the public implementations; ``"fitted_value"`` a value MLP with a time feature fitted on each phase's
+standardised returns before that phase's advantages.
+
+Sampling: the backend is built on first use as ``sampler_class(env_factory, policy, n_workers, **sampler_kwargs)``
+(:class:`sb3_maml.sampling.Sampler`). With ``n_workers=1``, or with a VecEnv that is not a DummyVecEnv, tasks are
+stepped in this process. Results do not depend on the backend or the number of workers: task i of a phase draws
+its resets and action noise from its own seeded streams. Tasks come from :class:`sb3_maml.task_stream.TaskStream`,
+which saves with the model, as do the global random generators' states, so a loaded model continues exactly as
+the saved one would have.
 """
 
 from sb3_maml.maml_trpo.maml_trpo import MAMLTRPO

@@ -1,12 +1,23 @@
-"""MAMLTRPO's argument checks: run before anything is built, saying what is allowed."""
+"""MAMLTRPO's paper defaults that are not plain argument defaults, and its argument checks: run before anything is
+built, saying what is allowed."""
 
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+from torch import nn
 
 from sb3_maml.baselines import BASELINES
+
+PAPER_ITERATIONS = 300
+"""Meta-iterations of the paper's experiment: ``learn()``'s default budget."""
+
+PAPER_POLICY_KWARGS: dict[str, Any] = {
+    "net_arch": {"pi": [100, 100], "vf": [32, 32]},
+    "activation_fn": nn.Tanh,
+}
+"""The paper's networks: (100, 100) tanh Gaussian policy, learned diagonal std; (32, 32) tanh value MLP."""
 
 
 def check_hyperparameters(args: dict[str, Any]) -> None:

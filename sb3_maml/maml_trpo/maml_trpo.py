@@ -4,68 +4,46 @@ from __future__ import annotations
 
 import io
 import pathlib
-import pickle
 import time
 import warnings
-import zipfile
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import RolloutBuffer
-from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
-from torch import nn
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_maml import adaptation, evaluation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.callbacks import MetaProgressBarCallback
-from sb3_maml.global_state import capture_rng_states, restore_rng_states, torch_threads
-from sb3_maml.maml_trpo.hyperparameters import check_hyperparameters
+from sb3_maml.callbacks import MetaProgressBarCallback, with_progress_bar
+from sb3_maml.checkpoints import load_intact
+from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached, torch_threads
+from sb3_maml.maml_trpo.hyperparameters import PAPER_ITERATIONS, PAPER_POLICY_KWARGS, check_hyperparameters
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
-from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit
-from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores, vec_env_factory
+from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
+from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores
 from sb3_maml.task_stream import TaskStream
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
-PAPER_ITERATIONS = 300
-"""Meta-iterations of the paper's experiment: ``learn()``'s default budget."""
-
-PAPER_POLICY_KWARGS: dict[str, Any] = {
-    "net_arch": {"pi": [100, 100], "vf": [32, 32]},
-    "activation_fn": nn.Tanh,
-}
-"""The paper's networks: (100, 100) tanh Gaussian policy, learned diagonal std; (32, 32) tanh value MLP."""
-
 
 class MAMLTRPO(OnPolicyAlgorithm):
-    """Model-Agnostic Meta-Learning with a TRPO outer update.
+    """Model-Agnostic Meta-Learning with a TRPO outer update; the defaults are the paper's ML10 configuration.
 
-    Papers: Finn, Abbeel & Levine, "Model-Agnostic Meta-Learning for Fast Adaptation of Deep Networks"
-    (ICML 2017, https://arxiv.org/abs/1703.03400); Schulman et al., "Trust Region Policy Optimization"
-    (ICML 2015, https://arxiv.org/abs/1502.05477). Defaults follow the ML10 evaluation of Atamuradov
-    ("Evaluating MAML on MetaWorld ML10"): 20 tasks per meta-batch, 10 episodes per task, one inner
-    policy-gradient step of size 0.1, KL bound 0.01.
-
-    One meta-iteration is one ``collect_rollouts`` (tasks, pre-adaptation data, inner steps, post-adaptation data)
-    and one ``train`` (the trust-region outer step through the adaptation, then the value fit): see
-    :mod:`sb3_maml.maml_trpo` for the steps, and ``total_timesteps`` counts every env step of both phases
-    (``steps_per_iteration``; the paper's 300 iterations are 18,000,000).
+    One meta-iteration is one ``collect_rollouts`` and one ``train`` (:mod:`sb3_maml.maml_trpo` has the steps and
+    the papers); ``total_timesteps`` counts every env step of both phases (:attr:`steps_per_iteration`).
 
     :param policy: the policy model (``"MlpPolicy"`` or an ``ActorCriticPolicy`` subclass).
-    :param env: a meta-env (its unwrapped env has ``sample_tasks``, ``set_task``, ``get_task``; see
-        ``ml10_gym.protocol``): a registered id, an env, or a VecEnv whose sub-envs are meta-envs. A single
-        env is copied into ``meta_batch_size`` envs, one per task; a VecEnv runs the tasks in waves of its
-        size, which must divide ``meta_batch_size``.
+    :param env: a meta-env (``ml10_gym.protocol``): a registered id, an env (copied once per task), or a VecEnv of
+        meta-envs (the tasks run in waves of its size, which must divide ``meta_batch_size``).
     :param meta_batch_size: tasks per meta-iteration.
     :param episodes_per_task: episodes per task and phase; with ``n_steps=None``, ``n_steps`` is this times
         the env's ``max_episode_steps``.
@@ -80,21 +58,17 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param cg_damping: damping added to the Fisher-vector products.
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
-    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"``
-        (a linear feature baseline refitted on each task's data, as in the public implementations) or
-        ``"fitted_value"`` (a value MLP with a time feature fitted on each phase's standardised returns before
-        that phase's advantages); see :mod:`sb3_maml.baselines`. Only ``"value"`` trains the policy's value net.
+    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"`` or
+        ``"fitted_value"`` (refitted on each task's or phase's data; see :mod:`sb3_maml.baselines`).
     :param learning_rate: the value network's Adam learning rate (a float or a schedule).
     :param n_critic_updates: passes over the iteration's data when fitting the value network.
     :param batch_size: minibatch size of the value-network fit.
     :param gamma: discount factor.
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
     :param normalize_advantage: normalise advantages per task (inner and outer steps).
-    :param n_workers: sampler processes (default: the usable cores). With 1, or with a VecEnv that is not a
-        DummyVecEnv, tasks are stepped in this process. Results do not depend on it: task i of a phase
-        draws its resets and action noise from its own seeded streams.
-    :param sampler_class: the sampling backend, built on first use as ``sampler_class(env_factory, policy,
-        n_workers, **sampler_kwargs)`` (see :class:`sb3_maml.sampling.Sampler`, e.g.
+    :param n_workers: sampler processes (default: the usable cores; 1, or a VecEnv that is not a DummyVecEnv:
+        this process). Results do not depend on it.
+    :param sampler_class: the sampling backend (:class:`sb3_maml.sampling.Sampler`, e.g.
         :class:`~sb3_maml.sampling.RaySampler`); None: worker processes with ``n_workers`` > 1, else in-process.
     :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).
     :param use_sde: not supported (must be False); kept for SB3's signature.
@@ -145,13 +119,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         check_hyperparameters(locals())
-        if isinstance(env, str):
-            env = gym.make(env)  # not SB3's maybe_make_env, which asks for rgb_array rendering
-        if env is not None:
-            check_meta_vec_env(env)
         super().__init__(
             policy,
-            env,  # type: ignore[arg-type]  # None when loading without an env
+            given_meta_env(env),  # type: ignore[arg-type]  # None when loading without an env
             learning_rate=learning_rate,
             n_steps=n_steps or 0,  # resolved from the env's episode limit in _setup_model
             gamma=gamma,
@@ -194,7 +164,6 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
-    # -- set-up ------------------------------------------------------------------------------------------
     def _setup_model(self) -> None:
         self._setup_lr_schedule()
         if self.env is not None:
@@ -224,10 +193,6 @@ class MAMLTRPO(OnPolicyAlgorithm):
             )
         return self._sampler
 
-    def _fresh_env(self) -> gym.Env:
-        assert self.env is not None
-        return vec_env_factory(self.env)()
-
     def set_env(self, env: GymEnv, force_reset: bool = True) -> None:
         """SB3's ``set_env``; the sampler of the previous env is closed (a new one is built on first use)."""
         check_meta_vec_env(env)
@@ -244,11 +209,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
         """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
         exactly as the saved one would have (torch, numpy and Python's generators, the task stream)."""
-        self._rng_states = capture_rng_states()
-        try:
+        with rng_states_attached(self):
             super().save(path, exclude, include)
-        finally:
-            del self._rng_states
 
     @classmethod
     def load(
@@ -262,44 +224,24 @@ class MAMLTRPO(OnPolicyAlgorithm):
         **kwargs: Any,
     ) -> SelfMAMLTRPO:
         """Load a model, as SB3's ``load``; ``env`` may also be a registered id, as in the constructor."""
-        if isinstance(env, str):
-            env = gym.make(env)
-        if env is not None:
-            check_meta_vec_env(env)
-        if isinstance(path, (str, pathlib.Path)) and pathlib.Path(path).is_file() and not zipfile.is_zipfile(path):
-            raise ValueError(
-                f"cannot load a MAMLTRPO model from {path}: the file is truncated or corrupted (not a zip)"
-            )
-        try:
-            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        except (zipfile.BadZipFile, EOFError, pickle.UnpicklingError, KeyError, RuntimeError) as error:
-            where = path if isinstance(path, (str, pathlib.Path)) else "the given file object"
-            raise ValueError(
-                f"cannot load a MAMLTRPO model from {where}: the file is truncated or corrupted "
-                f"({type(error).__name__}: {error})"
-            ) from error
-        states = model.__dict__.pop("_rng_states", None)
-        if states is not None:  # SB3's load reseeded the generators; put them back as they were at save
-            restore_rng_states(states)
+        env = given_meta_env(env)
+        model = load_intact(super().load, path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        restore_attached_rng_states(model)
         return model
 
-    # -- sampling ----------------------------------------------------------------------------------------
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
-        """Draw tasks from the training env's task distribution (:class:`~sb3_maml.task_stream.TaskStream`:
-        a copy of the env that is never stepped, seeded once with the model's seed). For a VecEnv that is not a
-        DummyVecEnv, the first sub-env's ``sample_tasks`` is used."""
+        """Draw tasks (default ``meta_batch_size``) from the training env's task distribution
+        (:meth:`TaskStream.tasks <sb3_maml.task_stream.TaskStream.tasks>`: a copy of the env that is never stepped,
+        seeded once with the model's seed; for a VecEnv that is not a DummyVecEnv, its first sub-env)."""
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-        n_tasks = n_tasks or self.meta_batch_size
-        if isinstance(self.env, DummyVecEnv):
-            return self._task_stream.tasks(n_tasks, self._fresh_env)
-        return self.env.env_method("sample_tasks", n_tasks, indices=[0])[0]
+        return self._task_stream.tasks(n_tasks or self.meta_batch_size, self.env)
 
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer | None, n_rollout_steps: int
     ) -> bool:
-        """Collect one meta-batch: pre-adaptation data, inner steps, post-adaptation data.
+        """Collect one meta-batch (pre-adaptation data, inner steps, post-adaptation data) into ``self._phases``,
+        one buffer per phase instead of SB3's single ``rollout_buffer``.
 
-        MAML keeps one buffer per phase (``self._phases``) instead of SB3's single ``rollout_buffer``.
         :return: False if a callback stopped training.
         """
         start = time.perf_counter()
@@ -308,8 +250,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
             callback.on_rollout_start()
             if phase == 0:  # after the callbacks, so that a checkpoint saved there precedes every draw
                 tasks = self.sample_tasks()
-                theta = adaptation.actor_parameters(self.policy, self._actor_names)
-                params = adaptation.batch_parameters(theta, len(tasks))
+                params = self._initial_params(len(tasks))
             try:
                 rollouts = self.sampler.collect(
                     tasks, params, n_rollout_steps, self._step_hook(callback), self._task_stream.phase_seed()
@@ -321,7 +262,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self._phases.append(self._phase_batch(rollouts))
             if phase < self.num_inner_steps:
                 params = self._finite_or_previous(self._inner_step(params, self._phases[-1]), params)
-        self._record_meta_statistics()
+        for key, value in meta_statistics(self._phases[0], self._phases[-1]).items():
+            self.logger.record(key, value)
         self.logger.record("time/sample_s", time.perf_counter() - start)
         self.logger.record("time/sampler_restarts", self.sampler.restarts)
         return True
@@ -341,40 +283,36 @@ class MAMLTRPO(OnPolicyAlgorithm):
         )
 
     def _inner_step(self, params: Params, phase: PhaseBatch, second_order: bool = False) -> Params:
-        adapted, _ = adaptation.inner_step(
-            self.policy,
-            params,
-            phase.observations,
-            phase.actions,
-            phase.advantages,
-            self.inner_lr,
-            second_order=second_order,
-            adapt=self._adapted_names,
-        )
-        return adapted
+        """One inner step per task on ``phase``: :func:`~sb3_maml.adaptation.adapt_parameters`, as in the outer step."""
+        return adaptation.adapt_parameters(
+            self.policy, params, [phase], self.inner_lr, second_order, self._adapted_names
+        )[0]
 
-    # -- public adaptation -------------------------------------------------------------------------------
     def adapt(self, rollouts: Rollouts, params: Params | None = None) -> Params:
         """One inner step per task on ``rollouts`` (collected with ``params``, default: the current policy).
 
-        :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`.
-        """
+        :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`."""
         if params is None:
-            params = adaptation.batch_parameters(
-                adaptation.actor_parameters(self.policy, self._actor_names), rollouts.n_tasks
-            )
+            params = self._initial_params(rollouts.n_tasks)
         return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts)), params)
+
+    def _initial_params(self, n_tasks: int) -> Params:
+        """The policy's current actor parameters, batched over ``n_tasks`` tasks (what each task adapts from)."""
+        return adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), n_tasks)
 
     def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
         """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
         previous ones (and the count goes to ``train/skipped_updates``), so no NaN ever acts in an env."""
         params, bad = adaptation.finite_or_previous(adapted, previous)
-        if bad:
-            self.skipped_updates += bad
-            warnings.warn(
-                f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones", RuntimeWarning, 3
-            )
+        self._skipped(bad, f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones")
         return params
+
+    def _skipped(self, count: int, message: str) -> None:
+        """Count ``count`` skipped updates (``train/skipped_updates``) and warn with ``message`` if there are any, at
+        the line that called the public method (``adapt``, ``collect_rollouts``, ``train``) that skipped them."""
+        if count:
+            self.skipped_updates += count
+            warnings.warn(message, RuntimeWarning, stacklevel=4)
 
     def adaptation_rollouts(
         self,
@@ -385,17 +323,15 @@ class MAMLTRPO(OnPolicyAlgorithm):
         seed: int | None = None,
         deterministic: bool = False,
     ) -> tuple[list[Rollouts], Params]:
-        """Adapt to ``tasks`` as in training, without training: :func:`sb3_maml.evaluation.adaptation_rollouts`.
+        """Adapt to ``tasks`` as in training, without training (:func:`sb3_maml.evaluation.adaptation_rollouts`).
 
-        :return: the rollouts before adaptation and after each step, and the final adapted parameters.
-        """
+        :return: the rollouts before adaptation and after each step, and the final adapted parameters."""
         return evaluation.adaptation_rollouts(self, tasks, env, num_steps, n_steps, seed, deterministic)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
         """A copy of the policy with one task's adapted parameters: :func:`sb3_maml.evaluation.adapted_policy`."""
         return evaluation.adapted_policy(self, params, task_index)
 
-    # -- outer step --------------------------------------------------------------------------------------
     def train(self) -> None:
         """The outer TRPO step on the post-adaptation data, then the value-network fit."""
         if not self._phases:
@@ -436,11 +372,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
             shrink=self.line_search_shrinking_factor,
             max_candidates=self.line_search_max_iter,
         )
-        if result.skipped:
-            self.skipped_updates += 1
-            warnings.warn(
-                f"MAML-TRPO skipped an outer step, parameters unchanged: {result.skipped}", RuntimeWarning, stacklevel=3
-            )
+        self._skipped(
+            int(bool(result.skipped)), f"MAML-TRPO skipped an outer step, parameters unchanged: {result.skipped}"
+        )
         return result.accepted, result.steps, result.improvement, result.kl
 
     def _fit_value_function(self) -> float:
@@ -448,19 +382,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         loss, skipped = fit_value_network(
             self.policy, self._phases, self.n_critic_updates, self.batch_size, self._actor_names
         )
-        if skipped:
-            self.skipped_updates += skipped
-            warnings.warn(
-                f"skipped {skipped} value-network minibatches with a non-finite loss or gradient",
-                RuntimeWarning,
-                stacklevel=3,
-            )
+        self._skipped(skipped, f"skipped {skipped} value-network minibatches with a non-finite loss or gradient")
         return loss
-
-    # -- logging and the learning loop -------------------------------------------------------------------
-    def _record_meta_statistics(self) -> None:
-        for key, value in meta_statistics(self._phases[0], self._phases[-1]).items():
-            self.logger.record(key, value)
 
     def learn(
         self: SelfMAMLTRPO,
@@ -476,9 +399,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :param total_timesteps: env steps to train for; default the paper's 300 meta-iterations
             (``300 * steps_per_iteration``, 18,000,000 at the paper's configuration).
 
-        Logs are dumped after each iteration's outer step, so every row holds one whole meta-iteration;
-        ``time/iterations`` counts outer steps over the model's whole life, so it continues after a resume.
-        If ``learn`` ends by an exception (Ctrl-C included), the progress bar is closed and the sampler's
+        Each log row is one whole meta-iteration; ``time/iterations`` counts outer steps over the model's life (it
+        continues after a resume). After an exception (Ctrl-C too) the progress bar is closed and the sampler's
         workers stopped; calling ``learn`` again continues from the last complete iteration.
         """
         if total_timesteps is None:
@@ -508,9 +430,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         """SB3's, with :class:`~sb3_maml.callbacks.MetaProgressBarCallback` as the progress bar."""
         if progress_bar:
             self._progress_bar = MetaProgressBarCallback()
-            given = callback if isinstance(callback, list) else [] if callback is None else [callback]
-            callback = [c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given]
-            callback.append(self._progress_bar)
+            callback = with_progress_bar(callback, self._progress_bar)
         return super()._init_callback(callback, progress_bar=False)
 
     @property

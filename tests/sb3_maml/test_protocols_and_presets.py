@@ -54,7 +54,7 @@ def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_ask
 
 
 def _tasks_of(model: MAMLTRPO, result: AdaptationResult, vec_env: object) -> list:
-    from sb3_maml.evaluation import sample_eval_tasks
+    from sb3_maml.task_stream import sample_eval_tasks
 
     return sample_eval_tasks(vec_env, len(result.task_names), result.seed)  # type: ignore[arg-type]
 

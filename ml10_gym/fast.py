@@ -15,8 +15,9 @@ identical to the stock classes', bit for bit (``tests/ml10_gym/test_fast.py`` ch
   and ``step`` runs the stock step's helpers (action to mocap, ``do_simulation``, sites, clipping) inline,
   with MuJoCo's name lookups cached as ids;
 - the first reset of a task runs the stock reset; every later reset of the task restores the state that
-  reset left (:class:`ResetSnapshot`: MuJoCo's integration state and the Python attributes the reset
-  wrote) instead of settling the hand through 50 simulated steps again: about 0.1 ms instead of 5-10 ms.
+  reset left (:class:`~ml10_gym.reset_snapshot.ResetSnapshot`: MuJoCo's integration state and the Python
+  attributes the reset wrote) instead of settling the hand through 50 simulated steps again: about 0.1 ms
+  instead of 5-10 ms.
   A reset is a function of the task while its random vector is frozen, as ``set_task`` leaves it; with
   it thawed, or with ``render_mode="human"``, every reset is simulated.
 
@@ -26,15 +27,14 @@ their behaviour. ``ML10MetaEnv(fast=False)`` uses the stock classes.
 
 from __future__ import annotations
 
-import copy
 import math
-from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from ml10_gym.reset_snapshot import ResetSnapshot, mujoco_module, plain_fields
 from ml10_gym.tasks import ALL_TASKS, metaworld_name
 
 # Where each family's object quaternion comes from: the MuJoCo element whose frame the stock
@@ -88,107 +88,7 @@ def quat_from_matrix(xmat: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
 
 
-_NOT_RESET_STATE = frozenset(
-    {"model", "data", "mujoco_renderer", "_reset_snapshot", "_reset_recording", "_model_set_for_task", "_element_ids"}
-)
 _MOCAP_QUAT = np.array([1, 0, 1, 0])
-
-
-@cache
-def _mujoco() -> Any:
-    import mujoco  # type: ignore[import-untyped]
-
-    return mujoco
-
-
-"""Attributes a snapshot never copies: MuJoCo's structures (restored through their state) and its own."""
-
-
-def _is_view(value: Any) -> bool:
-    return isinstance(value, np.ndarray) and value.base is not None and not value.flags.owndata
-
-
-def _plain_fields(env: Any) -> dict[str, Any]:
-    """A deep copy of the env's Python-side attributes, to tell which of them a reset changes in place."""
-    return {k: copy.deepcopy(v) for k, v in env.__dict__.items() if k not in _NOT_RESET_STATE and not _is_view(v)}
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (
-            isinstance(a, np.ndarray)
-            and isinstance(b, np.ndarray)
-            and a.dtype == b.dtype
-            and a.shape == b.shape
-            and bool(np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
-        )
-    if isinstance(a, np.random.Generator) and isinstance(b, np.random.Generator):
-        return bool(a.bit_generator.state == b.bit_generator.state)
-    try:
-        return bool(a == b) and type(a) is type(b)
-    except Exception:  # objects without a plain equality: count them as changed
-        return False
-
-
-@dataclass
-class ResetSnapshot:
-    """What a reset of one task leaves behind, restored instead of simulating the reset again.
-
-    With its random vector frozen, a Metaworld reset is a pure function of the task: ``mj_resetData`` erases
-    every earlier episode, then ``reset_model`` settles the hand through 50 simulated steps and places the
-    objects. Restoring means: ``mj_resetData``, MuJoCo's full integration state (``mjSTATE_INTEGRATION``:
-    time, qpos, qvel, act, the solver's warm start, ctrl, applied forces, mocap, ...; what ``mj_step``'s
-    result depends on), one ``mj_forward`` for the positions derived from it (it also rewrites the warm
-    start, so the state is set again after it; solver outputs such as ``efc_force`` may then differ in the
-    last bits from the stock reset's until the first step recomputes them), then the Python-side
-    attributes the reset wrote (found by recording ``__setattr__`` during it, and by comparing the others
-    before and after it). Arrays that are views into MuJoCo's data (``get_body_com`` returns such views)
-    are restored as the same views, so they keep following the simulation as the stock ones do.
-
-    :param state: ``mj_getState(..., mjSTATE_INTEGRATION)`` after the reset.
-    :param warnings: MuJoCo's warning counters after the reset (``mj_resetData`` clears them).
-    :param fields: the Python-side attributes the reset wrote, as they were after it.
-    :param obs: the observation the reset returned.
-    :param info: the info the reset returned.
-    """
-
-    state: npt.NDArray[np.float64]
-    warnings: npt.NDArray[np.int32]
-    fields: dict[str, Any]
-    obs: npt.NDArray[np.float64]
-    info: dict[str, Any]
-
-    @classmethod
-    def take(
-        cls, env: Any, written: set[str], fields_before: dict[str, Any], obs: Any, info: dict[str, Any]
-    ) -> ResetSnapshot:
-        """Snapshot ``env`` right after a simulated reset that wrote the attributes ``written``."""
-        mujoco = _mujoco()
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        state = np.empty(mujoco.mj_stateSize(env.model, spec))
-        mujoco.mj_getState(env.model, env.data, state, spec)
-        changed = {k for k, v in env.__dict__.items() if k in fields_before and not _same(v, fields_before[k])}
-        new = {k for k in env.__dict__ if k not in fields_before}
-        names = (written | changed | new) - _NOT_RESET_STATE
-        fields = {k: env.__dict__[k] if _is_view(env.__dict__[k]) else copy.deepcopy(env.__dict__[k]) for k in names}
-        return cls(state, env.data.warning.number.copy(), fields, np.array(obs, copy=True), copy.deepcopy(info))
-
-    def restore(self, env: Any) -> tuple[npt.NDArray[np.float64], dict[str, Any]]:
-        """Put ``env`` in the snapshot's post-reset state; returns the reset's ``(obs, info)``."""
-        mujoco = _mujoco()
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        mujoco.mj_resetData(env.model, env.data)
-        mujoco.mj_setState(env.model, env.data, self.state, spec)
-        mujoco.mj_forward(env.model, env.data)  # positions and the like, for whoever reads them before a step
-        mujoco.mj_setState(env.model, env.data, self.state, spec)  # mj_forward rewrote the solver's warm start
-        env.data.warning.number[:] = self.warnings
-        for name, value in self.fields.items():
-            if isinstance(value, np.ndarray) and not _is_view(value):
-                value = value.copy()
-            elif not isinstance(value, (int, float, bool, str, bytes, type(None), np.ndarray)):
-                value = copy.deepcopy(value)
-            object.__setattr__(env, name, value)
-        return self.obs.copy(), copy.deepcopy(self.info)
 
 
 class FastSawyerMixin:
@@ -252,7 +152,7 @@ class FastSawyerMixin:
         snapshot = self._reset_snapshot
         if snapshot is not None and self._reset_is_cacheable():
             return snapshot.restore(self)
-        fields_before = _plain_fields(self)
+        fields_before = plain_fields(self)
         self._reset_recording = set()
         try:
             obs, info = self._simulated_reset(seed=seed, options=options)
@@ -304,12 +204,12 @@ class FastSawyerMixin:
         # do_simulation([a, -a], frame_skip), without gymnasium's shape check (the shape is fixed here)
         data.ctrl[0] = action[-1]
         data.ctrl[1] = -action[-1]
-        _mujoco().mj_step(self.model, data, nstep=self.frame_skip)
-        _mujoco().mj_rnePostConstraint(self.model, data)
+        mujoco_module().mj_step(self.model, data, nstep=self.frame_skip)
+        mujoco_module().mj_rnePostConstraint(self.model, data)
         self.curr_path_length += 1
         for site in self._target_site_config:
             self._set_pos_site(*site)
-        _mujoco().mj_forward(self.model, data)
+        mujoco_module().mj_forward(self.model, data)
         space = self.sawyer_observation_space
         obs = np.clip(self._get_obs(), a_max=space.high, a_min=space.low, dtype=np.float64)
         self._last_stable_obs = obs

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from sb3_maml import MAMLTRPO, adaptation
-from sb3_maml.cli import _config, build_parser
+from sb3_maml.cli import build_parser
+from sb3_maml.cli.options import run_config
 from sb3_maml.evaluation import (
     EVALUATION_SEED_OFFSET,
     AdaptationResult,
@@ -53,7 +54,7 @@ def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_ask
 
 
 def _tasks_of(model: MAMLTRPO, result: AdaptationResult, vec_env: object) -> list:
-    from sb3_maml.evaluation import sample_eval_tasks
+    from sb3_maml.task_stream import sample_eval_tasks
 
     return sample_eval_tasks(vec_env, len(result.task_names), result.seed)  # type: ignore[arg-type]
 
@@ -80,7 +81,7 @@ def test_unknown_protocol_is_refused_naming_the_allowed_ones(trained: MAMLTRPO) 
 
 
 def parsed(*argv: str) -> ExperimentConfig:
-    return _config(build_parser().parse_args(list(argv)))
+    return run_config(build_parser().parse_args(list(argv)))
 
 
 @pytest.mark.parametrize("command", ["train", "reproduce", "study"])

@@ -33,7 +33,7 @@ def main() -> None:
     args = parser.parse_args()
     model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=2)
     model.set_logger(configure(None, []))
-    total, callback = model._setup_learn(model.steps_per_iteration, CallbackList([]))
+    _, callback = model._setup_learn(model.steps_per_iteration, CallbackList([]))
     model.collect_rollouts(model.env, callback, None, model.n_steps)
     model.sampler.close()
     phases, state = list(model._phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
@@ -62,7 +62,8 @@ def main() -> None:
     eager, recorded = statistics.median(times[False]), statistics.median(times[True])
     print(f"outer step, median of {args.repeats}, {args.threads} threads:")
     print(f"  eager tangents     {eager:6.2f} s  ({' '.join(f'{t:.2f}' for t in times[False])})")
-    print(f"  recorded tangents  {recorded:6.2f} s  ({' '.join(f'{t:.2f}' for t in times[True])}): {eager / recorded:.2f}x")
+    recorded_times = " ".join(f"{t:.2f}" for t in times[True])
+    print(f"  recorded tangents  {recorded:6.2f} s  ({recorded_times}): {eager / recorded:.2f}x")
     print(f"  first outer step with recording (records once per run): {first_recorded:.2f} s")
     print(f"  same parameters after the step: {bool(th.equal(results[False], results[True]))}")
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Callable, Sequence
+from typing import Any, ClassVar
 
 import torch as th
 from stable_baselines3.common.distributions import DiagGaussianDistribution
@@ -94,8 +95,9 @@ class TangentMap:
     ``torch.func.jvp`` directly.
     """
 
-    _recordings: weakref.WeakKeyDictionary[ActorCriticPolicy, dict[tuple, Callable[..., tuple[th.Tensor, ...]]]]
-    _recordings = weakref.WeakKeyDictionary()
+    _recordings: ClassVar[weakref.WeakKeyDictionary[ActorCriticPolicy, dict[tuple, Callable[..., Any]]]] = (
+        weakref.WeakKeyDictionary()
+    )
 
     def __init__(self, adapted_outputs: AdaptedOutputs, record: bool | None = None) -> None:
         self.adapted_outputs = adapted_outputs
@@ -125,14 +127,17 @@ class TangentMap:
         key = self._key(theta)
         if key not in recordings:
             recordings[key] = make_fx(self._pure)(theta, vector, *self._data)
-        return recordings[key](theta, vector, *self._data)
+        d_outputs, d_log_std = recordings[key](theta, vector, *self._data)
+        return d_outputs, d_log_std
 
     def _pure(self, theta: th.Tensor, vector: th.Tensor, *data: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """The tangent as a function of its inputs only: the same problem on the given data tensors."""
         a = self.adapted_outputs
         post, rest = data[0], data[1:]
         inner = [adaptation.InnerData(*rest[i : i + 3]) for i in range(0, len(rest), 3)]
-        same = AdaptedOutputs(a.policy, a.names, a.like, a.adapted_names, inner, post, a.inner_lr, a.second_order)
+        same = AdaptedOutputs(
+            a.policy, a.names, a.like, sorted(a.adapted_names), inner, post, a.inner_lr, a.second_order
+        )
         return jvp(same, (theta,), (vector,))[1]
 
 

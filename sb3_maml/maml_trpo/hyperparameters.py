@@ -9,6 +9,7 @@ import numpy as np
 from torch import nn
 
 from sb3_maml.baselines import BASELINES
+from sb3_maml.validation import check_int
 
 PAPER_ITERATIONS = 300
 """Meta-iterations of the paper's experiment: ``learn()``'s default budget."""
@@ -31,19 +32,9 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
         "batch_size",
     )
     for name in positive_ints:
-        value = args[name]
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    if args["n_steps"] is not None and (not isinstance(args["n_steps"], (int, np.integer)) or args["n_steps"] < 1):
-        raise ValueError(
-            f"n_steps must be None (from the env's episode limit) or an integer >= 1, got {args['n_steps']!r}"
-        )
-    if (
-        isinstance(args["n_critic_updates"], bool)
-        or not isinstance(args["n_critic_updates"], (int, np.integer))
-        or args["n_critic_updates"] < 0
-    ):
-        raise ValueError(f"n_critic_updates must be an integer >= 0, got {args['n_critic_updates']!r}")
+        check_int(name, args[name])
+    check_int("n_steps", args["n_steps"], none="from the env's episode limit")
+    check_int("n_critic_updates", args["n_critic_updates"], minimum=0)
     for name in ("inner_lr", "target_kl"):
         if not (isinstance(args[name], (int, float)) and np.isfinite(args[name]) and args[name] > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {args[name]!r}")
@@ -58,9 +49,6 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
             raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
     if args["baseline"] not in BASELINES:
         raise ValueError(f"baseline must be one of {', '.join(map(repr, BASELINES))}, got {args['baseline']!r}")
-    if args["n_workers"] is not None and (
-        not isinstance(args["n_workers"], (int, np.integer)) or args["n_workers"] < 1
-    ):
-        raise ValueError(f"n_workers must be None (all usable cores) or an integer >= 1, got {args['n_workers']!r}")
+    check_int("n_workers", args["n_workers"], none="all usable cores")
     if args["use_sde"]:
         raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")

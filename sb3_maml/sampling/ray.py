@@ -37,6 +37,7 @@ from sb3_maml.adaptation import Params
 from sb3_maml.sampling.base import Rollouts, StepHook
 from sb3_maml.sampling.local import LocalSampler
 from sb3_maml.sampling.workers import EnvFactory, replay_steps
+from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
 
@@ -131,13 +132,11 @@ class RaySampler:
         init_kwargs: dict[str, Any] | None = None,
         actor_options: dict[str, Any] | None = None,
     ) -> None:
-        if isinstance(n_workers, bool) or not isinstance(n_workers, (int, np.integer)) or n_workers < 1:
-            raise ValueError(f"RaySampler: n_workers must be an integer >= 1, got {n_workers!r}")
+        check_int("RaySampler: n_workers", n_workers)
         for name, value in (("timeout", timeout), ("startup_timeout", startup_timeout)):
             if not value > 0:
                 raise ValueError(f"RaySampler: {name} must be > 0 seconds, got {value!r}")
-        if isinstance(max_restarts, bool) or not isinstance(max_restarts, (int, np.integer)) or max_restarts < 0:
-            raise ValueError(f"RaySampler: max_restarts must be an integer >= 0, got {max_restarts!r}")
+        check_int("RaySampler: max_restarts", max_restarts, minimum=0)
         ray = import_ray()
         self._ray = ray
         self.n_workers, self.timeout, self.startup_timeout = int(n_workers), timeout, startup_timeout

@@ -33,8 +33,9 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
-from sb3_maml.evaluation import PROTOCOLS, benchmark_facts, evaluate_adaptation, evaluate_untrained_baseline
+from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
+from sb3_maml.protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.run_figures import lists_figures
 from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores

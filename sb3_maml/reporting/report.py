@@ -215,7 +215,7 @@ def evaluation_protocol(logs: RunLogs, baseline: AdaptationResult | None) -> dic
 
 
 BENCHMARK_FACT_KEYS = ("protocol", "max_episode_steps", "benchmark_seed", "reward_function_version")
-"""What final_evaluation.json records about how its numbers were made (see ``evaluation.benchmark_facts``)."""
+"""What final_evaluation.json records about how its numbers were made (see ``protocols.benchmark_facts``)."""
 
 
 def _fmt(value: float | None) -> str:

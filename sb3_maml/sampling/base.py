@@ -15,6 +15,11 @@ StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
 """Called after every vectorised env step with (envs stepped, infos, dones); False stops collection."""
 
 
+def keep_going(*_: Any) -> bool:
+    """The :data:`StepHook` of collections nobody watches (workers, actors, evaluations): never stops."""
+    return True
+
+
 @dataclass
 class Rollouts:
     """``n_steps`` transitions of each of T tasks, collected with each task's own parameters.

@@ -34,7 +34,7 @@ import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.base import Rollouts, StepHook
+from sb3_maml.sampling.base import Rollouts, StepHook, keep_going
 from sb3_maml.sampling.local import LocalSampler
 from sb3_maml.sampling.workers import EnvFactory, replay_steps
 from sb3_maml.validation import check_int
@@ -85,14 +85,10 @@ class BlockActor:
         """Collect the block of ``tasks`` starting at task ``first`` of the call, with its rows of ``params``."""
         rows = slice(first, first + len(tasks))
         torch_params = {k: th.from_numpy(np.array(v[rows])) for k, v in params.items()}  # writable copies
-        return self.block.collect(tasks, torch_params, n_steps, _keep_going, seed, deterministic)
+        return self.block.collect(tasks, torch_params, n_steps, keep_going, seed, deterministic)
 
     def close(self) -> None:
         self.block.close()
-
-
-def _keep_going(*_: Any) -> bool:
-    return True
 
 
 class RaySampler:

@@ -58,6 +58,8 @@ def _start(payload: bytes) -> Any:
 def _serve(conn: Connection, sampler: Any) -> int:
     import torch as th
 
+    from sb3_maml.sampling.base import keep_going
+
     while True:
         try:
             command, data = conn.recv()
@@ -70,7 +72,7 @@ def _serve(conn: Connection, sampler: Any) -> int:
             tasks, params, n_steps, seed, deterministic = data
             try:
                 torch_params = {k: th.as_tensor(v) for k, v in params.items()}
-                rollouts = sampler.collect(tasks, torch_params, n_steps, _keep_going, seed, deterministic)
+                rollouts = sampler.collect(tasks, torch_params, n_steps, keep_going, seed, deterministic)
                 reply = ("ok", rollouts)
             except Exception as error:  # report, keep serving: the parent decides
                 reply = ("error", f"{type(error).__name__}: {error}")
@@ -80,10 +82,6 @@ def _serve(conn: Connection, sampler: Any) -> int:
             break
     sampler.close()
     return 0
-
-
-def _keep_going(*_: Any) -> bool:
-    return True
 
 
 def _send(conn: Connection, message: tuple[str, Any]) -> bool:

@@ -13,15 +13,10 @@ import pytest
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.cli import build_parser
 from sb3_maml.cli.options import run_config
-from sb3_maml.evaluation import (
-    EVALUATION_SEED_OFFSET,
-    AdaptationResult,
-    benchmark_facts,
-    evaluate_adaptation,
-    phase_seed,
-)
+from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
 from sb3_maml.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.meta_env import meta_vec_env
+from sb3_maml.protocols import EVALUATION_SEED_OFFSET, benchmark_facts, phase_seed
 from sb3_maml.sampling import VecEnvSampler
 from tests.sb3_maml.conftest import TINY, point_nav
 

@@ -67,7 +67,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
     :param normalize_advantage: normalise advantages per task (inner and outer steps).
     :param n_workers: sampler processes (default: the usable cores; 1, or a VecEnv that is not a DummyVecEnv:
-        this process). Results do not depend on it.
+        this process). Rollouts do not depend on it; the outer step runs on all usable cores with worker
+        processes or Ray and on this process's torch threads in-process, which at the paper's batch sizes
+        rounds differently in the last bits (``benchmarks/README.md``).
     :param sampler_class: the sampling backend (:class:`sb3_maml.sampling.Sampler`, e.g.
         :class:`~sb3_maml.sampling.RaySampler`); None: worker processes with ``n_workers`` > 1, else in-process.
     :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).

@@ -21,7 +21,8 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import Logger, configure
 
-from ml10_gym import check_episode_limit
+from ml10_gym import TEST_TASKS, check_episode_limit
+from ml10_gym.tasks import check_family
 from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
@@ -83,6 +84,9 @@ class ExperimentConfig:
     :func:`~sb3_maml.evaluation.evaluate_adaptation`); evaluations during training always use ``"ours"``."""
     preset: str = "paper"
     """The preset (:data:`PRESETS`) the configuration was built from; recorded in config.json and results.json."""
+    video_families: tuple[str, ...] = TEST_TASKS
+    """The families whose adaptation video ``reproduce`` renders at the end (:func:`adaptation_videos`); it does
+    not change the results. The smoke configuration renders one: rendering is most of a smoke run's time."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -93,6 +97,9 @@ class ExperimentConfig:
             raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {self.protocol!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(map(repr, PRESETS))}, got {self.preset!r}")
+        if isinstance(self.video_families, str):
+            raise TypeError(f"video_families must be a sequence of family names, got {self.video_families!r}")
+        object.__setattr__(self, "video_families", tuple(check_family(f) for f in self.video_families))  # json: a list
 
     def model_kwargs(self) -> dict[str, Any]:
         return {
@@ -164,6 +171,7 @@ CONFIGS: dict[str, ExperimentConfig] = {
         final_test_tasks=5,
         final_train_tasks=10,
         checkpoint_freq=1,
+        video_families=("door-close",),
     ),
 }
 
@@ -323,7 +331,8 @@ def reproduce(
 
 
 def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed: int = 0) -> list[dict[str, Any]]:
-    """One video per held-out family in ``out/videos`` (see :mod:`sb3_maml.video`), if the env is ML10's.
+    """One video per family of ``config.video_families`` in ``out/videos`` (see :mod:`sb3_maml.video`), if the
+    env is ML10's.
 
     A missing ``video`` extra or GL backend is logged, not raised: the run's results are already written.
     """
@@ -333,7 +342,12 @@ def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed
 
     try:
         videos = held_out_videos(
-            model, out / "videos", steps=config.num_inner_steps, seed=seed, max_episode_steps=config.max_episode_steps
+            model,
+            out / "videos",
+            families=config.video_families,
+            steps=config.num_inner_steps,
+            seed=seed,
+            max_episode_steps=config.max_episode_steps,
         )
     except (ImportError, RuntimeError) as error:
         logger.warning("no adaptation videos: %s", error)

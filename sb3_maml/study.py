@@ -151,7 +151,8 @@ def study_seeds(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> li
     if not path.is_file():
         return list(seeds)
     data = json.loads(path.read_text())
-    differences = _differences(data["config"], dataclasses.asdict(config))
+    # Read through the dataclass, so that fields added since the study started take their defaults.
+    differences = _differences(dataclasses.asdict(ExperimentConfig(**data["config"])), dataclasses.asdict(config))
     if differences:
         raise ValueError(
             f"the study in {out} was started with another configuration ({'; '.join(differences)}); "

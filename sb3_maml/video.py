@@ -16,6 +16,7 @@ and its own ffmpeg binary; Pillow for the captions and the gif).
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -258,6 +259,8 @@ def adaptation_video(
     return AdaptationVideo(mp4, gif, episodes, len(frames))
 
 
-def held_out_videos(model: Any, out_dir: str | Path, **kwargs: Any) -> list[AdaptationVideo]:
-    """:func:`adaptation_video` for each of the 5 held-out families (same keyword arguments)."""
-    return [adaptation_video(model, family, out_dir, **kwargs) for family in TEST_TASKS]
+def held_out_videos(
+    model: Any, out_dir: str | Path, families: Sequence[str] = TEST_TASKS, **kwargs: Any
+) -> list[AdaptationVideo]:
+    """:func:`adaptation_video` for each of ``families`` (default: the 5 held-out ones), same keyword arguments."""
+    return [adaptation_video(model, family, out_dir, **kwargs) for family in families]

@@ -48,6 +48,8 @@ def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:
     assert evaluation["benchmark_seed"] == 0 and evaluation["reward_function_version"] == "v2"
     assert results["config"]["preset"] == "paper" and "Protocol `ours`, episodes of 20 steps" in markdown
     assert (smoke_run / "model.zip").is_file() and list((smoke_run / "checkpoints").glob("*.zip"))
+    # the smoke configuration renders one family's adaptation video (the paper's renders the 5 held-out ones)
+    assert sorted(p.name for p in (smoke_run / "videos").iterdir()) == ["door-close.gif", "door-close.mp4"]
 
 
 def test_plot_remakes_the_figures(smoke_run: Path, tmp_path: Path) -> None:

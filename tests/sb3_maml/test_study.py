@@ -20,7 +20,7 @@ from sb3_maml.experiment import CONFIGS, ExperimentConfig
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.statistics import bootstrap, iqm
 from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs
-from sb3_maml.study import check_seed_run, plan, seed_state
+from sb3_maml.study import STUDY_CONFIG, check_seed_run, plan, seed_state, study_seeds
 
 CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_adaptation_steps=1))
 
@@ -174,6 +174,14 @@ def test_seed_states_read_from_the_directories_when_a_study_is_continued(fixture
         check_seed_run(fixture_study / "seed-0", dataclasses.replace(config, iterations=3), 0)
     with pytest.raises(ValueError, match="seed: 0 there, 1 asked"):
         check_seed_run(fixture_study / "seed-0", config, 1)
+
+
+def test_a_study_started_before_a_configuration_field_existed_continues_with_its_default(tmp_path: Path) -> None:
+    older = {k: v for k, v in dataclasses.asdict(CONFIGS["paper"]).items() if k != "video_families"}
+    (tmp_path / STUDY_CONFIG).write_text(json.dumps({"config": older, "seeds": [0, 1]}))
+    assert study_seeds(tmp_path, [2], CONFIGS["paper"]) == [0, 1, 2]
+    with pytest.raises(ValueError, match="iterations: 300 there, 2 asked"):
+        study_seeds(tmp_path, [2], dataclasses.replace(CONFIGS["paper"], iterations=2))
 
 
 def test_training_gain_per_family_comes_from_the_logs_when_a_run_was_interrupted(tmp_path: Path) -> None:

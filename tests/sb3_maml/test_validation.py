@@ -52,3 +52,16 @@ def test_evaluate_adaptation_accepts_zero_steps_when_only_the_initialisation_is_
 def test_meta_eval_callback_refuses_a_bool_count_when_given_one(name: str) -> None:
     with pytest.raises(ValueError, match=f"{name} must be an integer >= 1, got True"):
         MetaEvalCallback(point_nav(), **{name: True})
+
+
+def test_experiment_config_video_families_are_checked_and_survive_config_json_when_given_as_a_list() -> None:
+    import dataclasses
+    import json
+
+    config = ExperimentConfig(video_families=["door-close-v3", "reach"])  # type: ignore[arg-type]
+    assert config.video_families == ("door-close", "reach")
+    assert ExperimentConfig(**json.loads(json.dumps(dataclasses.asdict(config)))) == config
+    with pytest.raises(ValueError, match="unknown ML10 family 'door'"):
+        ExperimentConfig(video_families=("door",))
+    with pytest.raises(TypeError, match="video_families must be a sequence of family names, got 'reach'"):
+        ExperimentConfig(video_families="reach")  # type: ignore[arg-type]

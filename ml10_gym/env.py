@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from gymnasium import spaces
 
-from ml10_gym import rendering
+from ml10_gym import pool, rendering
 from ml10_gym.fast import fast_env_class, stock_env_class
 from ml10_gym.tasks import (
     ML10Task,
@@ -70,7 +70,9 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     Observations are Metaworld's 39-d float64 vectors with the goal hidden (its 3 slots are zeros), so the
     agent must infer the goal from rewards; actions are ``Box(-1, 1, (4,))`` (end-effector xyz displacement
     and gripper). The task set is exactly ``metaworld.ML10(seed=benchmark_seed)``'s: 50 goal variations per
-    family. Metaworld envs are built lazily, one per family on first use, so making an env is cheap.
+    family. Metaworld envs are built lazily, on first use, so making an env is cheap; the meta-envs of a
+    process that do not render share them (:mod:`ml10_gym.pool`): a meta-env holds the env of its current
+    family only. A copy (``copy.deepcopy``, pickling) has the same configuration and task and no episode.
 
     It follows the meta-env protocol of :mod:`ml10_gym.protocol`: :meth:`sample_tasks`, :meth:`set_task`
     (takes effect at the next reset and persists) and :meth:`get_task`. If no task was set, the first reset
@@ -133,12 +135,25 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         self._render_kwargs = {"width": width, "height": height, "camera_name": camera_name}
         self.observation_space: spaces.Box = _observation_space()  # type: ignore[assignment]
         self.action_space: spaces.Box = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)  # type: ignore[assignment]
-        self._envs: dict[str, Any] = {}  # one Metaworld env per family, built on first use
-        self._applied: dict[str, ML10Task] = {}  # the task each of them was last set to
+        self._init_envs()
         self._task: ML10Task | None = None  # selected by set_task, used from the next reset on
         self._episode_task: ML10Task | None = None
-        self._active: Any = None  # the Metaworld env of the current episode
         self._episode_over = False
+
+    def _init_envs(self) -> None:
+        # Renderers hold a GL context each: a rendering meta-env keeps its envs (one per family) to itself.
+        self._pool = pool.SHARED if self.render_mode is None else pool.EnvPool()
+        self._loan: list[pool.Loan] = []  # the env of the current family, lent by the pool
+        self._leave: Any = None  # gives it back and leaves the pool (on close, or when this env is collected)
+        self._active: Any = None  # the Metaworld env of the current episode
+
+    def __getstate__(self) -> dict[str, Any]:
+        excluded = {"_pool", "_loan", "_leave", "_active", "_last_obs", "_episode_task"}
+        return {k: v for k, v in self.__dict__.items() if k not in excluded}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, _episode_task=None, _episode_over=False)
+        self._init_envs()
 
     # -- meta-env protocol -------------------------------------------------------------------------------
     def sample_tasks(self, n_tasks: int) -> list[ML10Task]:
@@ -178,12 +193,13 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         if self._task is None:  # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
             self._task = sample_tasks(self.families, 1, np.random.default_rng(seed), self.benchmark_seed)[0]
         task = self._task
-        env = self._metaworld_env(task.family)
+        loan = self._lend(task)
+        env = loan.env
         if seed is not None:
             env.seed(seed)
-        if self._applied.get(task.family) != task:
+        if loan.task != task:
             env.set_task(task.to_metaworld())
-            self._applied[task.family] = task
+            loan.task = task
         obs, _ = env.reset()
         self._last_obs = obs
         self._active, self._episode_task, self._episode_over = env, task, False
@@ -224,21 +240,28 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         return self._active.render()
 
     def close(self) -> None:
-        for env in self._envs.values():
-            env.close()
-        self._envs.clear()
-        self._applied.clear()
-        self._active = None
+        """Give the Metaworld env back to the pool; envs nobody uses any more are closed."""
+        if self._leave is not None:
+            self._leave()
+        self._leave, self._active = None, None
 
     # -- internals ---------------------------------------------------------------------------------------
-    def _metaworld_env(self, family: str) -> Any:
-        if family not in self._envs:
-            if self.render_mode in ("rgb_array", "depth_array"):
-                rendering.ensure_gl_backend()  # before the first renderer is made
-                rendering.close_at_exit(self)  # EGL prints errors for renderers freed after exit
-            env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
-            version = self.reward_function_version
-            self._envs[family] = env_cls(
-                render_mode=self.render_mode, reward_function_version=version, **self._render_kwargs
-            )
-        return self._envs[family]
+    def _lend(self, task: ML10Task) -> pool.Loan:
+        """The env of ``task``'s family: the one held if it is of that family, else one from the pool."""
+        key = (task.family, self.fast, self.reward_function_version)
+        if self._loan and self._loan[0].key == key:
+            return self._loan[0]
+        if self._leave is None:
+            self._leave = self._pool.join(self, self._loan)
+        if self._loan:
+            self._pool.give_back(self._loan.pop())
+        self._loan.append(self._pool.borrow(key, task, lambda: self._build(task.family)))
+        return self._loan[0]
+
+    def _build(self, family: str) -> Any:
+        if self.render_mode in ("rgb_array", "depth_array"):
+            rendering.ensure_gl_backend()  # before the first renderer is made
+            rendering.close_at_exit(self)  # EGL prints errors for renderers freed after exit
+        env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
+        version = self.reward_function_version
+        return env_cls(render_mode=self.render_mode, reward_function_version=version, **self._render_kwargs)

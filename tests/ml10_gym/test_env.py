@@ -186,5 +186,10 @@ def test_env_pickles_its_tasks_not_itself() -> None:
 def test_close_releases_metaworld_envs() -> None:
     env = gym.make("ML10-train-v0")
     env.reset(seed=0)
+    held = env.unwrapped._active
     env.close()
-    assert env.unwrapped._envs == {}
+    assert env.unwrapped._active is None and env.unwrapped._loan == []
+    # back in the process's pool (closed there once no open meta-env is left: tests/ml10_gym/test_pool.py)
+    pool = env.unwrapped._pool
+    idle = [loan.env for loans in pool.idle.values() for loan in loans]
+    assert (pool.members == 0 and idle == []) or any(held is e for e in idle)

@@ -21,7 +21,8 @@ starts) and ``ray-cluster`` (RaySampler on a two-node ``ray.cluster_utils.Cluste
 CPU per worker spread over the nodes; its start-up includes the cluster's). With more than one, a last
 table gives each backend's start-up, per-iteration sampling time and sampling steps/s as ratios to the
 process sampler's with the same number of workers, measured in the same run, and whether the policy's
-parameters after the run are bitwise those of the process sampler's run (a digest of the ``state_dict``).
+parameters after the run are bitwise those of the process sampler's run (a digest of the ``state_dict``). Each
+run's row ends with that digest too, to compare commits: speed work must leave it unchanged.
 """
 
 from __future__ import annotations
@@ -174,7 +175,7 @@ def main() -> None:
             print(f"sampler: {sampler}")
         print(
             f"{'workers':>7}{'start-up s':>11}{'sampling s':>11}{'learner s':>10}{'learner %':>10}"
-            f"{'steps/s':>9}{'x one env':>10}{'peak MB':>9}"
+            f"{'steps/s':>9}{'x one env':>10}{'peak MB':>9}  parameters"
         )
         for workers in args.workers:
             command = [sys.executable, "-m", "benchmarks.meta_iteration", "--child", str(workers)]
@@ -187,7 +188,7 @@ def main() -> None:
             print(
                 f"{workers:>7}{r['startup_s']:>11.1f}{r['sampling_s']:>11.1f}{r['learner_s']:>10.1f}"
                 f"{100 * r['learner_s'] / total:>9.0f}%{rate:>9,.0f}{rate / one_env:>10.2f}"
-                f"{r['peak_memory_mb']:>9.0f}"
+                f"{r['peak_memory_mb']:>9.0f}  {r['digest']}"
             )
     shares = env_shares() if args.split_env else None
     print_breakdown(results, args.iterations, shares)

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -34,7 +35,7 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
-from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
+from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline, evaluation_sampler
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.reporting.report import make_report
@@ -288,19 +289,24 @@ def final_evaluation(
         config.final_test_tasks,
         config.final_adaptation_steps,
     )
-    results["test"]["maml"] = evaluate_adaptation(model, test_env, **common).to_dict()
-    results["test"]["baseline"] = evaluate_untrained_baseline(model, test_env, **common).to_dict()
+    results["test"] = _maml_and_baseline(model, test_env, common)
     if include_train:
         # Training tasks over the same 0..K steps as the held-out ones, with the baseline, so a study can
         # report both splits alike.
         train_env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
-        on_train = {**common, "n_tasks": config.final_train_tasks}
-        results["train"] = {
-            "maml": evaluate_adaptation(model, train_env, **on_train).to_dict(),
-            "baseline": evaluate_untrained_baseline(model, train_env, **on_train).to_dict(),
-        }
+        results["train"] = _maml_and_baseline(model, train_env, {**common, "n_tasks": config.final_train_tasks})
     write_json_atomic(out / "final_evaluation.json", results)
     return results
+
+
+def _maml_and_baseline(model: MAMLTRPO, env: gym.Env, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """:func:`evaluate_adaptation` of the model and of its untrained baseline on ``env``, on one sampler: its
+    workers start once, not once per evaluation (the results do not depend on the sampler)."""
+    with contextlib.closing(evaluation_sampler(model, env)) as sampler:
+        return {
+            "maml": evaluate_adaptation(model, env, sampler=sampler, **kwargs).to_dict(),
+            "baseline": evaluate_untrained_baseline(model, env, sampler=sampler, **kwargs).to_dict(),
+        }
 
 
 @lists_figures

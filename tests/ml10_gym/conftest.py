@@ -35,3 +35,20 @@ def scripted_action(env: gym.Env, obs: np.ndarray) -> np.ndarray:
 
 
 _POLICIES: dict[str, Any] = {}
+
+
+def assert_bitwise_equal(a: Any, b: Any) -> None:
+    """Equal to the bit, types and dtypes too, through lists, tuples and dicts (trajectories, infos)."""
+    assert type(a) is type(b)
+    if isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b, strict=True):
+            assert_bitwise_equal(x, y)
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert_bitwise_equal(a[key], b[key])
+    else:
+        assert a == b

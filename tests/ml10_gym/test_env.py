@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ml10_gym
-from tests.ml10_gym.conftest import scripted_action
+from tests.ml10_gym.conftest import assert_bitwise_equal, scripted_action
 
 IDS = ml10_gym.env_ids()
 
@@ -107,24 +107,13 @@ def rollout(env: gym.Env, task: ml10_gym.ML10Task, seed: int, steps: int = 40) -
     return trajectory
 
 
-def assert_same(a: list, b: list) -> None:
-    assert len(a) == len(b)
-    for x, y in zip(a, b, strict=True):
-        if isinstance(x, dict):
-            assert x.keys() == y.keys()
-            for k in x:
-                np.testing.assert_array_equal(x[k], y[k])
-        else:
-            np.testing.assert_array_equal(x, y)
-
-
 @pytest.mark.parametrize("env_id", IDS)
 def test_same_task_seed_and_actions_give_the_same_trajectory(env_id: str) -> None:
     env_a, env_b = gym.make(env_id), gym.make(env_id)
     task = env_a.unwrapped.sample_tasks(1)[0]
     first = rollout(env_a, task, seed=3)
-    assert_same(first, rollout(env_b, task, seed=3))
-    assert_same(first, rollout(env_a, task, seed=3))  # the same env again, after an episode
+    assert_bitwise_equal(first, rollout(env_b, task, seed=3))
+    assert_bitwise_equal(first, rollout(env_a, task, seed=3))  # the same env again, after an episode
 
 
 def test_reset_seed_matches_metaworld_seed_then_reset() -> None:

@@ -14,6 +14,7 @@ import pytest
 
 import ml10_gym
 from ml10_gym.pool import EnvPool
+from tests.ml10_gym.conftest import assert_bitwise_equal
 
 COLUMNS = 6
 STEPS = 12
@@ -39,22 +40,6 @@ def rollout(envs: list[gym.Env], tasks: list[ml10_gym.ML10Task], seed: int) -> l
             if terminated or truncated:
                 out.append(env.reset())
     return out
-
-
-def assert_bitwise_equal(a: Any, b: Any) -> None:
-    assert type(a) is type(b)
-    if isinstance(a, np.ndarray):
-        assert a.dtype == b.dtype and np.array_equal(a, b)
-    elif isinstance(a, (tuple, list)):
-        assert len(a) == len(b)
-        for x, y in zip(a, b, strict=True):
-            assert_bitwise_equal(x, y)
-    elif isinstance(a, dict):
-        assert a.keys() == b.keys()
-        for key in a:
-            assert_bitwise_equal(a[key], b[key])
-    else:
-        assert a == b
 
 
 def test_episodes_are_bitwise_those_of_envs_kept_per_meta_env_when_columns_change_family() -> None:

@@ -73,7 +73,7 @@ def adaptation_gap(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     ):
         x, before = _column(rows, f"meta/pre_adapt_{key}")
         _, after = _column(rows, f"meta/post_adapt_{key}")
-        if len(before) == len(after):
+        if len(before) and len(before) == len(after):
             gap = scale * (after - before)
             ax.plot(x, gap, color=OURS_COLOUR, alpha=0.35, linewidth=1.0, label="per iteration")
             window = max(1, min(GAP_WINDOW, len(gap)))

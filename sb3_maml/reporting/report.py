@@ -190,13 +190,33 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         "seed": logs.config.get("seed"),
         "iterations": int(float(last["time/iterations"])) if last.get("time/iterations") else 0,
         "env_steps": int(float(last["time/total_timesteps"])) if last.get("time/total_timesteps") else 0,
-        "training_wall_clock_s": float(last["time/time_elapsed"]) if last.get("time/time_elapsed") else None,
+        "training_wall_clock_s": training_wall_clock(logs.progress),
         "figures": made,
         "missing": missing,
     }
     write_json_atomic(directory / "results.json", results)
     (directory / "results.md").write_text(results_markdown(results))
     return results
+
+
+def training_wall_clock(progress: list[dict[str, str]]) -> float | None:
+    """Seconds of training behind ``progress.csv``'s rows, over every process that wrote them.
+
+    SB3's ``time/time_elapsed`` restarts at each ``learn`` call, so a resumed run's last row counts only the
+    process after its last resume. A row whose elapsed time is below the previous row's starts a new process;
+    the last elapsed time of each process is added up. Time spent on iterations that a resume repeated (after
+    the checkpoint it resumed from) is not counted: their rows were dropped with them.
+
+    >>> training_wall_clock([{"time/time_elapsed": "10"}, {"time/time_elapsed": "25"}, {"time/time_elapsed": "7"}])
+    32.0
+    >>> training_wall_clock([]) is None
+    True
+    """
+    elapsed = [float(row["time/time_elapsed"]) for row in progress if row.get("time/time_elapsed")]
+    if not elapsed:
+        return None
+    ends = [before for before, after in zip(elapsed, elapsed[1:]) if after < before]
+    return float(sum(ends) + elapsed[-1])
 
 
 def evaluation_protocol(logs: RunLogs, baseline: AdaptationResult | None) -> dict[str, Any]:

@@ -139,3 +139,21 @@ def test_checkpoints_are_written_atomically(tmp_path: Path, monkeypatch: pytest.
         save_atomically(model, path)
     assert path.read_bytes() == good
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]  # no temporary file left behind
+
+
+def test_results_of_a_resumed_run_count_the_training_time_of_every_process(tmp_path: Path) -> None:
+    import csv
+
+    from sb3_maml.reporting.report import make_report
+
+    # SB3's time/time_elapsed restarts with each process: 2 h before the resume (iterations 1-2), 1 h after.
+    elapsed = {1: 3600, 2: 7200, 3: 1800, 4: 3600}
+    with open(tmp_path / "progress.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, ["time/iterations", "time/time_elapsed", "meta/post_adapt_success"])
+        writer.writeheader()
+        writer.writerows(
+            {"time/iterations": i, "time/time_elapsed": t, "meta/post_adapt_success": 0.1} for i, t in elapsed.items()
+        )
+    results = make_report(tmp_path)
+    assert results["training_wall_clock_s"] == 3 * 3600
+    assert "training wall-clock 3.0 h" in (tmp_path / "results.md").read_text()

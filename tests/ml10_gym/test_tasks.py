@@ -42,16 +42,28 @@ def test_set_task_with_metaworlds_task_gives_metaworlds_observation(metaworld_ml
 
 @pytest.mark.slow
 def test_other_seeds_are_generated_once_and_cached(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A new seed's table is what metaworld.ML10(seed) draws; Metaworld is built once, then the file is read."""
     import metaworld
 
+    built: list[tuple[Any, Any]] = []  # (the seed it was given, the benchmark)
+
+    def recording_ml10(seed: Any = None) -> Any:
+        built.append((seed, metaworld_ml10(seed=seed)))
+        return built[-1][1]
+
+    metaworld_ml10 = metaworld.ML10
+    monkeypatch.setattr(metaworld, "ML10", recording_ml10)
     monkeypatch.setenv("ML10_GYM_CACHE", str(tmp_path))
     seed = 12345
     table = tasks.goal_variations("lever-pull", seed)
     cached = list(tmp_path.glob(f"*seed{seed}.npz"))
-    assert len(cached) == 1
-    reference = metaworld.ML10(seed=seed)
+    assert len(cached) == 1 and [given for given, _ in built] == [seed]
+    reference = built[0][1]  # what Metaworld drew for this seed
     expected = [pickle.loads(t.data)["rand_vec"] for t in reference.test_tasks if t.env_name == "lever-pull-v3"]
     np.testing.assert_array_equal(table, np.asarray(expected))
+    tasks._goal_table.cache_clear()  # a new process: only the file remains
+    np.testing.assert_array_equal(tasks.goal_variations("lever-pull", seed), table)
+    assert len(built) == 1
     np.testing.assert_array_equal(tasks.load_goal_table(cached[0])["lever-pull"], table)
     assert not np.array_equal(table, tasks.goal_variations("lever-pull", 0))
 

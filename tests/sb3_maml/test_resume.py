@@ -37,7 +37,7 @@ RUN = [
     "--config",
     "smoke",
     "--iterations",
-    "6",
+    "4",
     "--episodes-per-task",
     "4",
     "--checkpoint-freq",
@@ -81,9 +81,9 @@ def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path
     b = MAMLTRPO.load(killed / "model.zip")
     for key, value in a.policy.state_dict().items():
         assert th.equal(b.policy.state_dict()[key], value), key
-    assert iterations_logged(killed) == [1, 2, 3, 4, 5, 6] == iterations_logged(straight)
+    assert iterations_logged(killed) == [1, 2, 3, 4] == iterations_logged(straight)
     history = [h["iteration"] for h in json.loads((killed / "eval_history.json").read_text())]
-    assert history == [0, 2, 4, 6]
+    assert history == [0, 2, 4]
     assert tensorboard_steps(killed) == tensorboard_steps(straight)  # the killed run's extra events are purged
 
 

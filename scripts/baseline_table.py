@@ -5,10 +5,10 @@
 
 Per run and per baseline (the mean over its runs): post-adaptation return and success over the last
 ``--last`` iterations, post- minus pre-adaptation return over the same iterations, and held-out success
-before and after one step at the run's last ``--evals`` held-out evaluations (their mean). ``--upto N`` reads a longer run as if it had
-stopped after N iterations (its rows and evaluations up to N), so that a 300-iteration run of the paper's
-configuration serves as the ``value`` arm of a comparison at N iterations with the same seed. Prints a
-Markdown table.
+before and after one step at the run's last ``--evals`` held-out evaluations (their mean). ``--upto N``
+reads a longer run as if it had stopped after N iterations (its rows and evaluations up to N), so that a
+300-iteration run of the paper's configuration serves as the ``value`` arm of a comparison at N iterations
+with the same seed. Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -65,7 +65,8 @@ def table(rows: list[dict[str, float | int | str]], last: int) -> str:
     for r in rows:
         lines.append(
             f"| {r['baseline']} | {r['seed']} | {r['iterations']} | {r['post_return']:.1f} | {r['post_success']:.1f} "
-            f"| {r['gain_return']:+.1f} | {r['held_out_before']:.1f} -> {r['held_out_success']:.1f} ({r['held_out_at']}) |"
+            f"| {r['gain_return']:+.1f} | {r['held_out_before']:.1f} -> {r['held_out_success']:.1f} "
+            f"({r['held_out_at']}) |"
         )
     by_baseline: dict[str, list[dict[str, float | int | str]]] = defaultdict(list)
     for r in rows:

@@ -14,6 +14,7 @@ Every file is optional: :func:`make_report` draws what the files present allow, 
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import logging
 from dataclasses import dataclass, field
@@ -215,7 +216,7 @@ def training_wall_clock(progress: list[dict[str, str]]) -> float | None:
     elapsed = [float(row["time/time_elapsed"]) for row in progress if row.get("time/time_elapsed")]
     if not elapsed:
         return None
-    ends = [before for before, after in zip(elapsed, elapsed[1:]) if after < before]
+    ends = [before for before, after in itertools.pairwise(elapsed) if after < before]
     return float(sum(ends) + elapsed[-1])
 
 

@@ -79,9 +79,11 @@ def adaptation_gap(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
             window = max(1, min(GAP_WINDOW, len(gap)))
             smooth = np.convolve(gap, np.ones(window) / window, mode="valid")
             ax.plot(x[window - 1 :], smooth, color=OURS_COLOUR, linewidth=2.0, label=f"running mean of {window}")
+            ax.legend(fontsize=8)
+        else:
+            ax.text(0.5, 0.5, "not logged", transform=ax.transAxes, ha="center", va="center", color="grey")
         ax.axhline(0.0, color="black", linewidth=0.6)
         ax.set_ylabel(label)
-        ax.legend(fontsize=8)
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.xaxis.set_major_locator(_integer_ticks())

@@ -89,6 +89,28 @@ class ExperimentConfig:
     """The families whose adaptation video ``reproduce`` renders at the end (:func:`adaptation_videos`); it does
     not change the results. The smoke configuration renders one: rendering is most of a smoke run's time."""
 
+    @classmethod
+    def from_record(cls, record: dict[str, Any]) -> ExperimentConfig:
+        """The configuration that a ``config.json`` or ``study_config.json`` recorded.
+
+        Fields added since it was written take their defaults, so that runs and studies started by an earlier
+        version are resumed, continued and aggregated as the configuration they were.
+
+        >>> ExperimentConfig.from_record({"iterations": 5}) == dataclasses.replace(CONFIGS["paper"], iterations=5)
+        True
+
+        :raises ValueError: naming the fields this version does not know (a record of a later version), or a
+            recorded value that is out of range.
+        """
+        unknown = sorted(set(record) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ValueError(
+                f"the recorded configuration has field(s) {', '.join(map(repr, unknown))} that this version of "
+                "sb3_maml does not know (was it written by a later version?); known fields: "
+                f"{', '.join(f.name for f in dataclasses.fields(cls))}"
+            )
+        return cls(**record)
+
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if f.type == "int":  # the annotation's text (postponed annotations)
@@ -369,4 +391,4 @@ def load_run(out: Path) -> tuple[ExperimentConfig, int]:
     if not (out / "config.json").is_file():
         raise FileNotFoundError(f"{out} is not a run directory (no config.json): nothing to resume")
     data = json.loads((out / "config.json").read_text())
-    return ExperimentConfig(**data["config"]), int(data["seed"])
+    return ExperimentConfig.from_record(data["config"]), int(data["seed"])

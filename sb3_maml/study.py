@@ -151,8 +151,8 @@ def study_seeds(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> li
     if not path.is_file():
         return list(seeds)
     data = json.loads(path.read_text())
-    # Read through the dataclass, so that fields added since the study started take their defaults.
-    differences = _differences(dataclasses.asdict(ExperimentConfig(**data["config"])), dataclasses.asdict(config))
+    started = ExperimentConfig.from_record(data["config"])  # fields added since the study started: defaults
+    differences = _differences(dataclasses.asdict(started), dataclasses.asdict(config))
     if differences:
         raise ValueError(
             f"the study in {out} was started with another configuration ({'; '.join(differences)}); "
@@ -171,7 +171,7 @@ def load_study(out: Path) -> tuple[ExperimentConfig, list[int]]:
     if not path.is_file():
         raise FileNotFoundError(f"{out} is not a study directory (no {STUDY_CONFIG}): nothing to resume")
     data = json.loads(path.read_text())
-    return ExperimentConfig(**data["config"]), [int(s) for s in data["seeds"]]
+    return ExperimentConfig.from_record(data["config"]), [int(s) for s in data["seeds"]]
 
 
 def run_study(

@@ -93,6 +93,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     ),
     "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
     "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
+    "recorded-config-field": (
+        lambda tmp: ExperimentConfig.from_record({"iterations": 2, "warp_speed": 9}),
+        ValueError,
+        "field.*'warp_speed' that this version of sb3_maml does not know",
+    ),
     "study-seeds": (lambda tmp: main(["study", "--out", str(tmp), "--seeds", "1", "1"]), 2, r"repeats \[1\]"),
     "hub-untrusted": (lambda tmp: hub.load_from_hub("someone/model"), PermissionError, "trust_remote_code=True"),
     "video-task": (

@@ -13,6 +13,7 @@ the bootstrap.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 from collections.abc import Sequence
@@ -92,8 +93,14 @@ def run_seed(run: RunLogs) -> int | None:
 
 
 def check_one_configuration(runs: Sequence[RunLogs]) -> None:
-    """Refuse to aggregate runs of different configurations or of the same seed, naming the difference."""
-    configs = [run.config.get("config", {}) for run in runs]
+    """Refuse to aggregate runs of different configurations or of the same seed, naming the difference.
+
+    Each configuration is read as a resume reads it (:meth:`~sb3_maml.experiment.ExperimentConfig.from_record`),
+    so a run started before a field existed has that field's default.
+    """
+    from sb3_maml.experiment import ExperimentConfig  # torch and SB3: only for aggregating
+
+    configs = [dataclasses.asdict(ExperimentConfig.from_record(run.config.get("config", {}))) for run in runs]
     for key in sorted({k for config in configs for k in config}):
         values = [config.get(key) for config in configs]
         if any(v != values[0] for v in values):

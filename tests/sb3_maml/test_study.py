@@ -161,6 +161,19 @@ def test_runs_of_other_configurations_are_refused_when_aggregated_together(tmp_p
         find_runs([tmp_path / "a", tmp_path / "b"])
 
 
+def test_runs_started_before_a_configuration_field_existed_aggregate_with_later_ones_at_its_default(
+    tmp_path: Path,
+) -> None:
+    older = {k: v for k, v in CONFIG.items() if k != "video_families"}
+    write_run(tmp_path / "a", 0, config=older)
+    write_run(tmp_path / "b", 1)  # the smoke configuration's one video family, not the default's five
+    with pytest.raises(ValueError, match="differ in video_families"):
+        find_runs([tmp_path / "a", tmp_path / "b"])
+    write_run(tmp_path / "c", 2, config={**older, "video_families": list(ExperimentConfig().video_families)})
+    runs, skipped = find_runs([tmp_path / "a", tmp_path / "c"])
+    assert [run.directory for run in runs] == [tmp_path / "a", tmp_path / "c"] and skipped == []
+
+
 def test_seed_states_read_from_the_directories_when_a_study_is_continued(fixture_study: Path) -> None:
     config = ExperimentConfig(**CONFIG)
     write_run(fixture_study / "seed-3", 3, finished=False)

@@ -4,7 +4,7 @@
     python scripts/baseline_table.py --upto 50 runs/study/seed-0 runs/compare/linear-seed0
 
 Per run and per baseline (the mean over its runs): post-adaptation return and success over the last
-``--last`` iterations, post- minus pre-adaptation return over the same iterations, and held-out success
+``--last`` iterations, post- minus pre-adaptation return and success over the same iterations, and held-out success
 before and after one step at the run's last ``--evals`` held-out evaluations (their mean). ``--upto N``
 reads a longer run as if it had stopped after N iterations (its rows and evaluations up to N), so that a
 300-iteration run of the paper's configuration serves as the ``value`` arm of a comparison at N iterations
@@ -47,25 +47,28 @@ def run_row(directory: Path, last: int, upto: int | None = None, evals: int = 1)
         "post_return": mean("meta/post_adapt_return"),
         "post_success": 100 * mean("meta/post_adapt_success"),
         "gain_return": mean("meta/post_adapt_return") - mean("meta/pre_adapt_return"),
+        "gain_success": 100 * (mean("meta/post_adapt_success") - mean("meta/pre_adapt_success")),
         "held_out_before": 100 * float(np.mean(success[:, 0])),
         "held_out_success": 100 * float(np.mean(success[:, 1])),
         "held_out_at": ", ".join(str(e["iteration"]) for e in evaluations) or "-",
     }
 
 
-COLUMNS = ("post_return", "post_success", "gain_return", "held_out_before", "held_out_success")
+COLUMNS = ("post_return", "post_success", "gain_return", "gain_success", "held_out_before", "held_out_success")
 
 
 def table(rows: list[dict[str, float | int | str]], last: int) -> str:
     header = (
         f"| baseline | seed | iterations | post-adaptation return (last {last}) | post-adaptation success % "
-        f"(last {last}) | post - pre return (last {last}) | held-out success % before -> after 1 step (at iterations) |"
+        f"(last {last}) | post - pre return (last {last}) | post - pre success, points (last {last}) "
+        "| held-out success % before -> after 1 step (at iterations) |"
     )
-    lines = [header, "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = [header, "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lines.append(
             f"| {r['baseline']} | {r['seed']} | {r['iterations']} | {r['post_return']:.1f} | {r['post_success']:.1f} "
-            f"| {r['gain_return']:+.1f} | {r['held_out_before']:.1f} -> {r['held_out_success']:.1f} "
+            f"| {r['gain_return']:+.1f} | {r['gain_success']:+.1f} | {r['held_out_before']:.1f} -> "
+            f"{r['held_out_success']:.1f} "
             f"({r['held_out_at']}) |"
         )
     by_baseline: dict[str, list[dict[str, float | int | str]]] = defaultdict(list)
@@ -75,7 +78,8 @@ def table(rows: list[dict[str, float | int | str]], last: int) -> str:
         means = {c: float(np.mean([float(r[c]) for r in group])) for c in COLUMNS}
         lines.append(
             f"| **{name}** (mean of {len(group)}) | | | {means['post_return']:.1f} | {means['post_success']:.1f} "
-            f"| {means['gain_return']:+.1f} | {means['held_out_before']:.1f} -> {means['held_out_success']:.1f} |"
+            f"| {means['gain_return']:+.1f} | {means['gain_success']:+.1f} | {means['held_out_before']:.1f} -> "
+            f"{means['held_out_success']:.1f} |"
         )
     return "\n".join(lines)
 

@@ -1,0 +1,55 @@
+"""scripts/baseline_table.py: the comparison table of issue 13, read from run directories."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+def script(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def write_run(directory: Path, iterations: int) -> Path:
+    """A run whose iteration i has pre/post return i and 2i, pre/post success i/100 and 2i/100, and a held-out
+    evaluation every 10 iterations whose success before and after one step is (i/100, 2i/100)."""
+    directory.mkdir()
+    (directory / "config.json").write_text(json.dumps({"config": {"baseline": "linear"}, "seed": 3}))
+    columns = ["time/iterations", *(f"meta/{w}_adapt_{k}" for w in ("pre", "post") for k in ("return", "success"))]
+    with open(directory / "progress.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        writer.writerows([i, i, i / 100, 2 * i, 2 * i / 100] for i in range(1, iterations + 1))
+    history = [{"iteration": i, "result": {"success": [[i / 100, 2 * i / 100]]}} for i in range(0, iterations + 1, 10)]
+    (directory / "eval_history.json").write_text(json.dumps(history))
+    return directory
+
+
+def test_a_longer_run_is_read_as_if_it_had_stopped_after_upto_iterations(tmp_path: Path) -> None:
+    table = script("baseline_table")
+    row = table.run_row(write_run(tmp_path / "run", 300), last=10, upto=40, evals=2)
+    # iterations 31-40: pre return 35.5 on average, post 71; held-out evaluations at 30 and 40
+    assert row["iterations"] == 40 and row["baseline"] == "linear" and row["seed"] == 3
+    assert row["post_return"] == pytest.approx(71.0) and row["gain_return"] == pytest.approx(35.5)
+    assert row["post_success"] == pytest.approx(71.0) and row["gain_success"] == pytest.approx(35.5)
+    assert row["held_out_before"] == pytest.approx(35.0) and row["held_out_success"] == pytest.approx(70.0)
+    assert row["held_out_at"] == "30, 40"
+    assert np.isclose(table.run_row(tmp_path / "run", last=10)["post_return"], 2 * 295.5)
+
+
+def test_a_run_shorter_than_upto_is_refused_with_its_length(tmp_path: Path) -> None:
+    table = script("baseline_table")
+    with pytest.raises(SystemExit, match="has 20 iterations, fewer than --upto 40"):
+        table.run_row(write_run(tmp_path / "run", 20), last=10, upto=40)

@@ -49,8 +49,9 @@ logger = logging.getLogger(__name__)
 PRESETS: dict[str, dict[str, Any]] = {
     # Exactly the paper's configuration (the default): nothing changes.
     "paper": {},
-    # What won the baseline comparison of issue 13 (docs/runs/2026-12-13-baseline-comparison/results.md).
-    "tuned": {"baseline": "fitted_value"},
+    # What won the baseline comparison of issue 13 at 40 paper iterations, 2 seeds
+    # (docs/runs/2026-12-14-baseline-comparison-40-iterations/results.md).
+    "tuned": {"baseline": "linear"},
 }
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 

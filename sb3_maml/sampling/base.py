@@ -16,7 +16,7 @@ StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
 
 
 def keep_going(*_: Any) -> bool:
-    """The :data:`StepHook` of collections nobody watches (workers, actors, evaluations): never stops."""
+    """The :data:`StepHook` of collections nobody watches (evaluations): never stops."""
     return True
 
 
@@ -66,6 +66,42 @@ class StopCollection(Exception):
     """Raised by a sampler when the step hook asked to stop (a callback returned False)."""
 
 
+class RecordedSteps:
+    """The :data:`StepHook` calls of a collection that ran elsewhere (a worker process, a Ray actor), recorded there
+    to be replayed here: each step's infos as the envs gave them (with SB3 ``Monitor``'s ``episode`` and the
+    VecEnv's ``terminal_observation``) and its dones.
+
+    A collection with this hook never stops early (it returns True); :meth:`replay` calls the real hook.
+    """
+
+    def __init__(self) -> None:
+        self.steps: list[tuple[list[dict[str, Any]], np.ndarray]] = []
+
+    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+        self.steps.append((list(infos), np.array(dones, dtype=bool)))
+        return True
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[RecordedSteps]) -> RecordedSteps:
+        """The steps of consecutive task groups collected side by side (the same number of steps each), joined
+        step by step as one vectorised collection of all their tasks would have made them."""
+        if len({len(p.steps) for p in parts}) > 1:
+            raise ValueError(f"cannot join recordings of {sorted({len(p.steps) for p in parts})} steps side by side")
+        out = cls()
+        for step in zip(*(p.steps for p in parts), strict=True):
+            out.steps.append(([info for infos, _ in step for info in infos], np.concatenate([d for _, d in step])))
+        return out
+
+    def replay(self, on_step: StepHook) -> None:
+        """Call ``on_step`` once per recorded step, with that step's infos and dones.
+
+        :raises StopCollection: when ``on_step`` returns False.
+        """
+        for infos, dones in self.steps:
+            if not on_step(len(infos), infos, dones):
+                raise StopCollection
+
+
 class Sampler(Protocol):
     """Collects rollouts of a meta-batch: the one interface of every backend (in-process, worker processes, Ray).
 
@@ -79,11 +115,16 @@ class Sampler(Protocol):
 
     - Per-task seeded streams: task i of a call draws its env resets from ``seed + i`` and its action noise from
       :func:`action_noise` with ``seed + i``, so the rollouts do not depend on how the tasks are spread over envs,
-      processes or machines (the in-process, process and Ray backends give bitwise equal rollouts).
+      processes or machines: the in-process (:class:`~sb3_maml.sampling.local.LocalSampler`), process and Ray
+      backends give bitwise equal rollouts, episode returns (float64 sums of the env's own rewards, as SB3's
+      ``Monitor`` sums them) and successes.
     - The callbacks' step sequence: ``on_step(n_envs, infos, dones)`` is called once per vectorised step of the
-      ``len(tasks)`` tasks (or of each wave of a VecEnv), with the episode infos (``episode``, ``is_success``) a VecEnv
-      gives; a backend that collects elsewhere replays that sequence once the rollouts have arrived (see
-      ``replay_steps``). When ``on_step`` returns False it raises :class:`StopCollection`.
+      ``len(tasks)`` tasks (or of each wave of a VecEnv), with the infos the envs gave (their own keys,
+      ``Monitor``'s ``episode``, the VecEnv's ``terminal_observation``). A backend that collects elsewhere records
+      them there and replays them once the rollouts have arrived (:class:`RecordedSteps`): the same calls with
+      equal infos, except ``info["episode"]["t"]``, the wall-clock seconds ``Monitor`` measured where the env ran,
+      and except that the calls come after the whole collection (a callback that stops it saves no time). When
+      ``on_step`` returns False it raises :class:`StopCollection`.
     - Faults it recovers from (a worker that dies or hangs) change nothing in the results; they are counted in
       :attr:`restarts`. What it cannot recover from raises an error carrying the cause, never a silent retry loop.
     """

@@ -97,7 +97,7 @@ class VecEnvSampler:
         noise_shape = (int(env.action_space.n),) if discrete else tuple(env.action_space.shape or ())  # type: ignore[attr-defined]
         noise = action_noise(n_envs, n_steps, noise_shape, seed)
         episode_start = np.ones(n_envs, dtype=np.float32)
-        running_return = np.zeros(n_envs)
+        episode_rewards: list[list[float]] = [[] for _ in range(n_envs)]
         running_success = np.zeros(n_envs)
         gaussian = isinstance(self.policy.action_dist, adaptation.DiagGaussianDistribution)
         if gaussian:
@@ -141,15 +141,15 @@ class VecEnvSampler:
             out.episode_starts[rows, step] = episode_start
             out.log_probs[rows, step] = log_probs.squeeze(1).cpu().numpy()
 
-            running_return += rewards
             for j, info in enumerate(infos):
+                episode_rewards[j].append(float(rewards[j]))
                 running_success[j] = max(running_success[j], float(info.get("success", 0.0)))
                 if out.task_names[first + j] is None and "task_name" in info:
                     out.task_names[first + j] = str(info["task_name"])
                 if dones[j]:
-                    out.episode_returns[first + j].append(float(running_return[j]))
+                    out.episode_returns[first + j].append(sum(episode_rewards[j]))  # as SB3's Monitor sums them
                     out.episode_successes[first + j].append(float(info.get("is_success", running_success[j])))
-                    running_return[j] = running_success[j] = 0.0
+                    episode_rewards[j], running_success[j] = [], 0.0
             episode_start = dones.astype(np.float32)
             obs = new_obs
             stopped = not on_step(n_envs, infos, dones)
@@ -166,11 +166,12 @@ class VecEnvSampler:
 
 def step_envs(env: VecEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """``env.step(actions)``; for a DummyVecEnv, the same done by hand without its per-step deep copy of
-    every info dict (a tenth of a step's time with 20 ML10 envs)."""
+    every info dict (a tenth of a step's time with 20 ML10 envs), and with the rewards as the envs gave them
+    (float64, where DummyVecEnv rounds them to float32)."""
     if not isinstance(env, DummyVecEnv):
         return env.step(actions)  # type: ignore[return-value]
     observations, infos = [], []
-    rewards = np.zeros(env.num_envs, dtype=np.float32)
+    rewards = np.zeros(env.num_envs)
     dones = np.zeros(env.num_envs, dtype=bool)
     for j, sub_env in enumerate(env.envs):
         obs, reward, terminated, truncated, info = sub_env.step(actions[j])

@@ -6,7 +6,8 @@ cloudpickled ``(env_factory, policy)``; the worker builds one env at once (so th
 unpickled or called fails at start-up, with its traceback sent back as ``failed``), says ``ready``, then serves
 requests:
 
-- ``("collect", (tasks, params, n_steps, seed, deterministic))`` -> ``("ok", Rollouts)`` or ``("error", text)``;
+- ``("collect", (tasks, params, n_steps, seed, deterministic))`` -> ``("ok", (Rollouts, RecordedSteps))`` (the
+  rollouts and the step hook's calls, to replay) or ``("error", text)``;
 - ``("close", None)`` -> exits.
 
 Any other command is answered with an error. The worker exits when the connection closes (its parent is gone).
@@ -58,7 +59,7 @@ def _start(payload: bytes) -> Any:
 def _serve(conn: Connection, sampler: Any) -> int:
     import torch as th
 
-    from sb3_maml.sampling.base import keep_going
+    from sb3_maml.sampling.base import RecordedSteps
 
     while True:
         try:
@@ -72,8 +73,9 @@ def _serve(conn: Connection, sampler: Any) -> int:
             tasks, params, n_steps, seed, deterministic = data
             try:
                 torch_params = {k: th.as_tensor(v) for k, v in params.items()}
-                rollouts = sampler.collect(tasks, torch_params, n_steps, keep_going, seed, deterministic)
-                reply = ("ok", rollouts)
+                steps = RecordedSteps()
+                rollouts = sampler.collect(tasks, torch_params, n_steps, steps, seed, deterministic)
+                reply = ("ok", (rollouts, steps))
             except Exception as error:  # report, keep serving: the parent decides
                 reply = ("error", f"{type(error).__name__}: {error}")
         else:

@@ -20,13 +20,17 @@ rollouts come back. Inside a worker, tasks are stepped together by :class:`~sb3_
 
 Task i of a call draws from streams seeded ``seed + i`` wherever it runs, so the rollouts do not depend on the
 number of workers. SB3 callbacks see the same sequence of ``on_step`` calls as with the in-process sampler (one
-per vectorised step of ``len(tasks)`` envs), replayed once the phase's rollouts have arrived.
+per vectorised step of ``len(tasks)`` envs, with the infos the envs gave), recorded in the workers and replayed
+once the phase's rollouts have arrived (:class:`~sb3_maml.sampling.base.RecordedSteps`).
 
 Faults: a worker that cannot start (its bootstrapping raises, its factory cannot be unpickled, imported or
-called) is tried ``start_tries`` times, then :class:`SamplerError` carries its own traceback. A worker that dies
-or hangs (no reply within ``timeout``) mid-collection is restarted and its tasks collected again from the same
-streams, at most ``max_restarts`` times per call. An exception in the parent during a collection (Ctrl-C) stops
-the busy workers; the next ``collect`` starts them again.
+called, or it dies as it is sent its payload) is tried ``start_tries`` times, then :class:`SamplerError` carries its
+own traceback. A worker that dies or hangs (no reply within ``timeout``) mid-collection, or that died while idle
+between two collections (its connection is closed when its next request is sent), is restarted and its tasks
+collected again from the same streams, at most ``max_restarts`` times per call. An exception in the parent during a
+collection (Ctrl-C, even in the middle of sending a request) stops the workers it was talking to, whose connection
+may hold half a message; the next ``collect`` starts them afresh (not counted as restarts), without waiting for a
+timeout.
 """
 
 from __future__ import annotations
@@ -53,7 +57,7 @@ import numpy as np
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection
+from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.worker import FAILED, HELLO, READY
 from sb3_maml.validation import check_int
 
@@ -108,6 +112,15 @@ class _Worker:
         self.output.close()
 
 
+def _deliver(worker: _Worker, message: Any) -> bool:
+    """Send ``message`` to the worker; False if it is gone (its end of the connection is closed)."""
+    try:
+        worker.conn.send(message)
+    except OSError:  # BrokenPipeError, ConnectionResetError: it died
+        return False
+    return True
+
+
 def _stop_all(workers: list[_Worker | None], grace: float) -> None:
     for rank, worker in enumerate(workers):
         if worker is not None:
@@ -127,7 +140,7 @@ class ProcessSampler:
     :param timeout: seconds a worker may take for one request (its start-up not counted) before it counts as hung.
     :param start_timeout: seconds a worker may take to start (imports, unpickling, building its first env).
     :param start_tries: starts tried per worker and call before :class:`SamplerError` is raised.
-    :param max_restarts: restarts per worker and call after deaths or hangs mid-collection, before
+    :param max_restarts: restarts per worker and call after deaths (mid-collection or while idle) or hangs, before
         :class:`SamplerError` is raised. :attr:`restarts` counts them over the sampler's life.
     """
 
@@ -184,9 +197,9 @@ class ProcessSampler:
                     worker.stop()
                     self._workers[rank] = None
             raise
-        rollouts = Rollouts.concatenate([results[rank] for rank in sorted(results)])
-        replay_steps(rollouts, on_step)
-        return rollouts
+        parts = [results[rank] for rank in sorted(results)]
+        RecordedSteps.concatenate([steps for _, steps in parts]).replay(on_step)
+        return Rollouts.concatenate([rollouts for rollouts, _ in parts])
 
     def _run(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
         """Send each worker its request (starting it first where needed) and gather the replies."""
@@ -196,7 +209,7 @@ class ProcessSampler:
         for rank in requests:
             if self._workers[rank] is None:
                 self._launch(rank)
-            self._send_if_idle(rank, requests[rank])
+            self._send_if_idle(rank, requests[rank], restarts)
         while len(results) < len(requests):
             waiting = {self._worker(rank).conn: rank for rank in requests if rank not in results}
             for ready in wait(list(waiting), timeout=0.2):
@@ -209,15 +222,15 @@ class ProcessSampler:
                     worker.process.wait()
                     continue
                 if status == HELLO:
-                    conn.send(self._init)
                     worker.state, worker.since = _State.STARTING, time.monotonic()
+                    if not _deliver(worker, self._init):
+                        self._failed_start(rank, start_failures, "it died as it was sent its payload")
                 elif status == READY:
                     worker.state = _State.IDLE
-                    self._send_if_idle(rank, requests[rank])
+                    self._send_if_idle(rank, requests[rank], restarts)
                 elif status == FAILED:
                     worker.process.wait()
                     self._failed_start(rank, start_failures, str(data))
-                    self._send_if_idle(rank, requests[rank])
                 elif status == "ok":
                     worker.state = _State.IDLE
                     results[rank] = data
@@ -239,7 +252,6 @@ class ProcessSampler:
                     self._failed_start(rank, start_failures, f"it {why} while {worker.state.value}")
                 else:
                     self._restart(rank, restarts, why)
-                self._send_if_idle(rank, requests[rank])
         return results
 
     def _worker(self, rank: int) -> _Worker:
@@ -261,11 +273,13 @@ class ProcessSampler:
             )
         self._workers[rank] = _Worker(process, Connection(parent.detach()), output)
 
-    def _send_if_idle(self, rank: int, request: tuple[str, Any]) -> None:
+    def _send_if_idle(self, rank: int, request: tuple[str, Any], restarts: dict[int, int]) -> None:
+        """Send an idle worker its request; one that died while idle (its connection is closed) is restarted."""
         worker = self._worker(rank)
         if worker.state is _State.IDLE:
-            worker.conn.send(request)
-            worker.state, worker.since = _State.BUSY, time.monotonic()
+            worker.state, worker.since = _State.BUSY, time.monotonic()  # before: a send cut short stops it
+            if not _deliver(worker, request):
+                self._restart(rank, restarts, "died while idle")
 
     def _failed_start(self, rank: int, failures: dict[int, int], why: str) -> None:
         worker = self._worker(rank)
@@ -292,31 +306,3 @@ class ProcessSampler:
         """Stop the workers (each is asked first, then killed after 5 s). ``collect`` starts them again."""
         self._finalizer()
         self._finalizer = weakref.finalize(self, _stop_all, self._workers, 5.0)
-
-
-def replay_steps(rollouts: Rollouts, on_step: StepHook) -> None:
-    """Call ``on_step`` once per vectorised step of the collected rollouts, with the dones and the episode
-    infos (``episode``, ``is_success``) a VecEnv would have given.
-
-    :raises StopCollection: when ``on_step`` returns False.
-    """
-    n_tasks, n_steps = rollouts.rewards.shape
-    ends = np.zeros((n_tasks, n_steps), dtype=bool)
-    ends[:, :-1] = rollouts.episode_starts[:, 1:] > 0
-    # An episode that ended on the last step is recorded, though no next step starts another.
-    recorded = np.array([len(r) for r in rollouts.episode_returns])
-    ends[:, -1] = recorded > ends[:, :-1].sum(axis=1)
-    counters, starts = [0] * n_tasks, [0] * n_tasks
-    for step in range(n_steps):
-        infos: list[dict[str, Any]] = [{} for _ in range(n_tasks)]
-        for task in np.flatnonzero(ends[:, step]):
-            k = counters[task]
-            infos[task] = {
-                # As SB3's Monitor reports it (rounded); the wall-clock time is not known here.
-                "episode": {"r": round(rollouts.episode_returns[task][k], 6), "l": step + 1 - starts[task], "t": 0.0},
-                "is_success": rollouts.episode_successes[task][k],
-            }
-            counters[task] += 1
-            starts[task] = step + 1
-        if not on_step(n_tasks, infos, ends[:, step]):
-            raise StopCollection

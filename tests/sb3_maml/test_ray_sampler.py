@@ -1,6 +1,7 @@
 """RaySampler on a real Ray: results bitwise those of the other samplers, and the faults it survives.
 
-One local Ray (2 CPUs, no dashboard) serves the module. It runs with token authentication, as users'
+One local Ray (2 CPUs and 2 "slots", no dashboard) serves the module; its samplers with the same actor options
+share one set of actors, as a training and an evaluation sampler do. It runs with token authentication, as users'
 do, but with a throwaway token in ``RAY_AUTH_TOKEN`` and ``RAY_TMPDIR`` under pytest's temporary
 directory, so nothing is written to ``~/.ray`` or ``/tmp/ray``.
 """
@@ -29,7 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
-from sb3_maml.sampling import ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
+from sb3_maml.sampling import LocalSampler, ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
 from tests.sb3_maml.conftest import TINY, point_nav
 from tests.sb3_maml.test_sampling import TASKS, StepLog
 
@@ -56,7 +57,12 @@ def ray_environment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
 
 
 def start_local_ray() -> None:
-    ray.init(address="local", num_cpus=2, include_dashboard=False)
+    ray.init(address="local", num_cpus=2, resources={"slot": 2}, include_dashboard=False)
+
+
+SLOT = {"actor_options": {"num_cpus": 0, "resources": {"slot": 1}}}
+"""Actors of one of the module Ray's two slots: for the tests of what happens when actors cannot all start (the
+CPUs' use depends on the other tests' samplers and on when Ray has released their actors; the slots' does not)."""
 
 
 @pytest.fixture(scope="module")
@@ -100,9 +106,11 @@ class StepRecorder:
     def __init__(self) -> None:
         self.calls: list[tuple[int, list[bool]]] = []
         self.episodes: list[tuple[int, float, int]] = []  # (call, return, length)
+        self.infos: list[list[dict[str, Any]]] = []
 
     def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
         self.calls.append((n_envs, dones.tolist()))
+        self.infos.append(infos)
         for info in infos:
             if "episode" in info:
                 self.episodes.append((len(self.calls), info["episode"]["r"], info["episode"]["l"]))
@@ -304,6 +312,122 @@ def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(r
     finally:
         ray.shutdown()
         cluster.shutdown()
+
+
+def comparable(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The infos with arrays as lists and without Monitor's wall-clock ``episode["t"]`` (where the env ran)."""
+    out = []
+    for info in infos:
+        plain = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in info.items()}
+        if "episode" in plain:
+            plain["episode"] = {k: v for k, v in plain["episode"].items() if k != "t"}
+        out.append(plain)
+    return out
+
+
+def test_the_in_process_process_and_ray_backends_give_equal_returns_and_infos(with_ray: None) -> None:
+    backends = {
+        "in-process": LocalSampler(factory, POLICY),
+        "process": ProcessSampler(factory, POLICY, 2),
+        "ray": RaySampler(factory, POLICY, 2, **QUARTER),
+    }
+    results = {}
+    for name, sampler in backends.items():
+        results[name] = collect(sampler)
+        sampler.close()
+    reference, reference_steps = results["in-process"]
+    keys = {key for infos in reference_steps.infos for info in infos for key in info}
+    assert {"success", "task_name", "distance", "terminal_observation", "episode"} <= keys  # the env's own too
+    for task, returns in enumerate(reference.episode_returns):  # the returns are those Monitor reports
+        reported = [infos[task]["episode"]["r"] for infos in reference_steps.infos if "episode" in infos[task]]
+        assert [round(r, 6) for r in returns] == reported and returns
+    for name in ("process", "ray"):
+        rollouts, steps = results[name]
+        assert rollouts.episode_returns == reference.episode_returns, name
+        assert rollouts.episode_successes == reference.episode_successes, name
+        assert steps.calls == reference_steps.calls, name
+        assert [comparable(i) for i in steps.infos] == [comparable(i) for i in reference_steps.infos], name
+
+
+def test_a_collect_after_close_starts_the_actors_again(with_ray: None) -> None:
+    reference, _ = in_process(25)
+    sampler = RaySampler(factory, POLICY, 2, **QUARTER)
+    collect(sampler)
+    sampler.close()
+    rollouts, _ = collect(sampler)
+    assert_same_rollouts(rollouts, reference)
+    assert sampler.restarts == 0
+    sampler.close()
+
+
+def test_a_sampler_that_cannot_start_releases_the_actors_it_started(with_ray: None) -> None:
+    with pytest.raises(RuntimeError, match="did not start within startup_timeout=10 s") as failure:
+        RaySampler(factory, POLICY, 3, startup_timeout=10.0, **SLOT)  # two actors start, the third finds no slot
+    # The error is kept (as a notebook or a log handler keeps it), and with it the failed sampler.
+    sampler = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)  # the slots are free again
+    sampler.close()
+    assert failure.value
+
+
+def test_a_sampler_dropped_without_close_releases_its_actors(with_ray: None) -> None:
+    import gc
+
+    collect(RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT))
+    gc.collect()
+    sampler = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)
+    sampler.close()
+
+
+def test_samplers_of_one_process_share_their_actors_so_training_and_evaluation_fit_the_cluster(
+    with_ray: None,
+) -> None:
+    training = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)  # takes both slots
+    evaluation = RaySampler(fails_once_factory("", "die"), POLICY, 2, startup_timeout=10.0, **SLOT)  # other envs
+    pids = [ray.get([actor.ready.remote() for actor in s._actors]) for s in (training, evaluation)]
+    assert pids[0] == pids[1]  # one set of actors
+    reference, _ = in_process(25)
+    for sampler in (evaluation, training, evaluation):
+        rollouts, _ = collect(sampler)
+        assert_same_rollouts(rollouts, reference)
+    evaluation.close()
+    rollouts, _ = collect(training)  # the other sampler's close leaves the actors of this one
+    assert_same_rollouts(rollouts, reference)
+    assert training.restarts == evaluation.restarts == 0
+    training.close()
+
+
+def test_stale_calls_of_an_aborted_collect_do_not_make_the_next_collect_report_a_hang(
+    with_ray: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    reference, _ = in_process(25)
+    sampler = RaySampler(slow_factory, POLICY, 2, timeout=5.0, **QUARTER)
+    wait = ray.wait
+
+    def interrupted(*args: Any, **kwargs: Any) -> Any:
+        monkeypatch.setattr(ray, "wait", wait)
+        raise KeyboardInterrupt  # Ctrl-C while each actor has a 10 s block to collect
+
+    monkeypatch.setattr(ray, "wait", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        collect(sampler, n_steps=1000)
+    rollouts, _ = collect(sampler)
+    assert sampler.restarts == 0  # its calls did not wait behind the stale ones and count as hung
+    assert_same_rollouts(rollouts, reference)
+    sampler.close()
+
+
+def test_a_ray_that_a_sampler_started_is_shut_down_when_it_fails_to_start_or_is_dropped_unclosed(
+    ray_environment: None,
+) -> None:
+    import gc
+
+    ray.shutdown()  # this test needs Rays of its own; the module's Ray restarts for later tests
+    with pytest.raises(RuntimeError, match="did not start within startup_timeout=1 s"):
+        RaySampler(factory, POLICY, 1, startup_timeout=1.0, actor_options={"num_cpus": 2})  # a 1-CPU Ray
+    assert not ray.is_initialized()
+    collect(RaySampler(factory, POLICY, 1))
+    gc.collect()
+    assert not ray.is_initialized()
 
 
 def test_importing_the_package_and_its_samplers_does_not_import_ray() -> None:

@@ -48,7 +48,7 @@ def test_results_do_not_depend_on_the_number_of_workers() -> None:
         assert log.timesteps == reference_log.timesteps  # callbacks see the same steps
         assert log.episode_ends == reference_log.episode_ends
         episodes = [(e["r"], e["l"]) for e in model.ep_info_buffer]
-        assert episodes == [(pytest.approx(e["r"], abs=2e-6), e["l"]) for e in reference.ep_info_buffer]
+        assert episodes == [(e["r"], e["l"]) for e in reference.ep_info_buffer]  # Monitor's, as the workers' gave
         model.sampler.close()
 
 
@@ -271,3 +271,85 @@ def test_iterations_log_where_the_sampling_time_went_summed_over_workers() -> No
     # two workers step at once: their seconds may add up to more than the wall-clock, never to more than twice it
     assert sum(logged[f"time/sample_{k}_s"] for k in ("env", "policy", "loop")) <= 2 * logged["time/sample_s"]
     model.sampler.close()
+
+
+def test_a_worker_killed_while_idle_is_restarted_and_the_results_equal_a_run_without_the_fault() -> None:
+    import os
+    import signal
+
+    reference_sampler, params = worker_sampler()
+    reference_sampler.collect(TASKS, params, 10, lambda *_: True, 0)
+    reference = reference_sampler.collect(TASKS, params, 30, lambda *_: True, 3)
+    reference_sampler.close()
+
+    sampler, params = worker_sampler()
+    sampler.collect(TASKS, params, 10, lambda *_: True, 0)  # the workers are up, and idle now
+    kept, killed = sampler.pids
+    assert killed is not None
+    os.kill(killed, signal.SIGKILL)  # as the OOM killer would, between two collections
+    assert sampler._workers[1] is not None and sampler._workers[1].conn.poll(30)  # its end is closed: it is gone
+    for _ in range(2):  # the sampler is not broken for good: every later collect works
+        rollouts = sampler.collect(TASKS, params, 30, lambda *_: True, 3)
+        for name in ("observations", "actions", "rewards", "episode_starts", "log_probs"):
+            np.testing.assert_array_equal(getattr(rollouts, name), getattr(reference, name), err_msg=name)
+        assert rollouts.episode_returns == reference.episode_returns
+    assert sampler.restarts == 1 and sampler.pids[0] == kept and sampler.pids[1] not in (None, killed)
+    sampler.close()
+
+
+def test_a_worker_that_dies_as_it_is_sent_its_payload_is_started_again(monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import signal
+    from multiprocessing.connection import Connection
+
+    reference_sampler, params = worker_sampler(n_workers=1)
+    reference = reference_sampler.collect(TASKS, params, 20, lambda *_: True, 3)
+    reference_sampler.close()
+
+    sampler, params = worker_sampler(n_workers=1)
+    send, killed = Connection.send, []
+
+    def die_before_the_handshake(conn: Connection, message: Any) -> None:
+        if not killed and isinstance(message, tuple) and isinstance(message[0], list):  # (sys.path, payload)
+            killed.append(sampler.pids[0])
+            os.kill(killed[0], signal.SIGKILL)
+            assert conn.poll(30)  # its end is closed: the send below meets a dead worker
+        send(conn, message)
+
+    monkeypatch.setattr(Connection, "send", die_before_the_handshake)
+    rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 3)
+    assert killed and sampler.pids[0] not in (None, killed[0])
+    np.testing.assert_array_equal(rollouts.observations, reference.observations)
+    np.testing.assert_array_equal(rollouts.actions, reference.actions)
+    sampler.close()
+
+
+def test_a_ctrl_c_in_the_middle_of_a_send_costs_no_timeout_and_no_restart_in_the_next_collect(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import struct
+    import time
+    from multiprocessing.connection import Connection
+    from multiprocessing.reduction import ForkingPickler
+
+    sampler, params = worker_sampler(timeout=60.0)
+    reference = sampler.collect(TASKS, params, 20, lambda *_: True, 3)  # the workers are up, and idle now
+    send, interrupted = Connection.send, []
+
+    def interrupted_half_way(conn: Connection, message: Any) -> None:
+        if not interrupted and message[0] == "collect":  # half the request is written when Ctrl-C comes
+            interrupted.append(True)
+            data = bytes(ForkingPickler.dumps(message))
+            conn._send(struct.pack("!i", len(data)) + data[: len(data) // 2])  # type: ignore[attr-defined]
+            raise KeyboardInterrupt
+        send(conn, message)
+
+    monkeypatch.setattr(Connection, "send", interrupted_half_way)
+    with pytest.raises(KeyboardInterrupt):
+        sampler.collect(TASKS, params, 20, lambda *_: True, 3)
+    start = time.monotonic()
+    rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 3)
+    assert sampler.restarts == 0 and time.monotonic() - start < 60  # neither a restart nor the timeout
+    np.testing.assert_array_equal(rollouts.observations, reference.observations)
+    np.testing.assert_array_equal(rollouts.actions, reference.actions)
+    sampler.close()

@@ -11,6 +11,9 @@ other reason (a module of ml10_gym or sb3_maml itself, a syntax error, an except
 Every ``>>>`` example runs, so it must be self-contained and take seconds: building ML10 envs is fine, training,
 the network (the Hugging Face Hub) or a model that the example does not make itself are not; show those as a
 literal ``::`` block instead.
+
+The whole session, doctests included, runs in a home directory of its own, made before anything is collected
+(``tests/fresh_home.py``): the suite needs no state from earlier runs and writes nothing into the user's home.
 """
 
 from __future__ import annotations
@@ -20,9 +23,12 @@ from pathlib import Path
 
 import pytest
 
+from tests import fresh_home
+
 ROOT = Path(__file__).resolve().parent
 PACKAGES = ("ml10_gym", "sb3_maml")
 _left_out: dict[str, str] = {}
+_session_root = pytest.StashKey[Path]()
 
 
 def _module_name(path: Path) -> str | None:
@@ -34,6 +40,16 @@ def _module_name(path: Path) -> str | None:
     if path.suffix != ".py" or not parts or parts[0] not in PACKAGES or parts[-1] == "__main__":
         return None  # pytest's doctests never import a __main__.py (it would run)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Before any module is collected (and imports the libraries that read ``HOME`` when they load)."""
+    config.stash[_session_root] = fresh_home.isolate_session()
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    if _session_root in config.stash:
+        fresh_home.remove(config.stash[_session_root])
 
 
 def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool | None:

@@ -19,6 +19,7 @@ import pytest
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.sampling import usable_cores
+from tests.fresh_home import new_user_environment
 
 TINY_ML10 = 'MAMLTRPO("MlpPolicy", "ML10-train-v0", meta_batch_size=2, episodes_per_task=1, n_steps=30, seed=0)'
 
@@ -31,12 +32,11 @@ print("trained", model.num_timesteps, type(model.sampler).__name__)
 """
 
 
-ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}  # this checkout's packages, wherever pytest runs
-
-
 def run_python(args: list[str], cwd: Path, stdin: str | None = None) -> subprocess.CompletedProcess:
+    """Run Python in ``cwd`` as a new user would: with an empty home (``cwd/home``) and this checkout's packages."""
+    env = new_user_environment(cwd / "home")
     return subprocess.run(
-        [sys.executable, *args], cwd=cwd, input=stdin, capture_output=True, text=True, timeout=300, env=ENV
+        [sys.executable, *args], cwd=cwd, input=stdin, capture_output=True, text=True, timeout=300, env=env
     )
 
 
@@ -141,7 +141,7 @@ def test_ctrl_c_stops_learn_within_seconds_and_a_second_learn_works(tmp_path: Pa
     process = subprocess.Popen(
         [sys.executable, "-c", INTERRUPTED],
         cwd=tmp_path,
-        env=ENV,
+        env=new_user_environment(tmp_path / "home"),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

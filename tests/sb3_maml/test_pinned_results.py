@@ -10,21 +10,63 @@ A change that alters the numbers on purpose updates these digests in its own com
   differences (CG on a Fisher matrix damped by 1e-5, then the line search): on the old code, changing
   ``inner_lr`` by one part in 10^7 moves the first iteration's KL from 0.001818 to 0.001824 and its surrogate
   gain by 3%; the refactor moved them as much (0.001850).
+- re-pinned portably (issue 20): the digests before were those of one Intel machine's kernels (AVX-512), and an
+  AMD EPYC (AVX2) ended every case elsewhere (``d1222d5e8d4b2b56`` for the second-order case). ATen, MKL, NumPy,
+  OpenBLAS and glibc's libm each pick their code by the CPU. Each case now runs in a fresh interpreter under
+  :data:`sb3_maml.global_state.PORTABLE_NUMERICS` (every one of them held to a path every x86-64 CPU has, one
+  thread) on one core (a parallel sampler's outer step uses every usable core), and these are that mode's digests.
+  The second-order case's ``5b36c91a3bb9a7cc`` was measured first on one AMD EPYC with ATen's default kernels and
+  MKL's COMPATIBLE branch alone, and again on another AMD EPYC, both with those two alone and with the whole mode;
+  there, adding NumPy's, OpenBLAS's or libm's variable one at a time to those two left the second-order, linear
+  baseline and ML10 digests as they were, and every case gave the same digest on the code before issue 20's other
+  changes (7a4e96b). Why an Intel CPU computes the same bits, not yet checked by a run there: its ATen and MKL
+  paths are then the same SSE2 code as AMD's (MKL documents COMPATIBLE as the one branch that returns the same
+  results on Intel and non-Intel CPUs), NumPy runs its baseline loops rather than its AVX-512 ones, OpenBLAS the
+  same kernels, and libm its SSE2 variants. oneDNN is not called by these runs (``ONEDNN_VERBOSE`` prints
+  nothing); every MKL call runs with ``CNR:COMPATIBLE`` (``MKL_VERBOSE``). The same runs with this AMD EPYC's own
+  kernels end with the digests issue 20 reports for that kind of machine (``python -m
+  benchmarks.portable_numerics`` prints both).
 
-The digests hold for this project's machines (CPU torch 2.13, one thread); another BLAS may round differently.
+The digests hold for CPU torch 2.13 and the wheels this project pins, on any x86-64 CPU; another build of
+torch, NumPy or glibc may round differently.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch as th
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.global_state import PORTABLE_NUMERICS, portable_numerics_env
 from sb3_maml.maml_trpo import fisher
+
+ROOT = Path(__file__).resolve().parents[2]
+MODULE = "tests.sb3_maml.test_pinned_results"  # the child's program: python -m MODULE CASE
+
+POINT_NAV: dict[str, Any] = {
+    "seed": 3,
+    "meta_batch_size": 4,
+    "episodes_per_task": 2,
+    "policy_kwargs": {"net_arch": {"pi": [16, 16], "vf": [8]}},
+}
+ML10: dict[str, Any] = {"seed": 1, "meta_batch_size": 2, "episodes_per_task": 1, "n_steps": 40}
+SECOND_ORDER = "5b36c91a3bb9a7cc"
+ONE_ULP_LARGER_INNER_LR = float(np.nextafter(np.float32(0.1), np.float32(1.0)))
+"""The float32 just above 0.1: the inner step multiplies float32 gradients by ``inner_lr`` rounded to float32, so
+the float64 just above 0.1 would be the same step."""
 
 
 def digest(model: MAMLTRPO) -> str:
@@ -35,58 +77,93 @@ def digest(model: MAMLTRPO) -> str:
     return h.hexdigest()[:16]
 
 
-POINT_NAV = {
-    "seed": 3,
-    "meta_batch_size": 4,
-    "episodes_per_task": 2,
-    "policy_kwargs": {"net_arch": {"pi": [16, 16], "vf": [8]}},
-}
-
-
-@pytest.mark.parametrize(
-    ("options", "expected"),
-    [
-        ({"n_workers": 1}, "d991d583ebc5a616"),
-        ({"n_workers": 2}, "d991d583ebc5a616"),
-        ({"n_workers": 1, "baseline": "linear"}, "f2e3ce968565ae14"),
-        ({"n_workers": 1, "first_order": True}, "614ac0a70a65eecc"),
-        ({"n_workers": 1, "num_inner_steps": 2}, "6e80192ca5856712"),
-    ],
-    ids=["second order", "two workers", "linear baseline", "first order", "two inner steps"],
-)
-def test_three_point_nav_iterations_end_with_the_pinned_parameters(options: dict[str, Any], expected: str) -> None:
+def train(env: str, options: dict[str, Any], record_fisher: bool) -> dict[str, Any]:
+    """Run one case in this process (the child :func:`run_case` starts): 3 PointNav or 2 ML10 iterations on one
+    core and one torch thread; the final parameters' digest, the ATen kernels used, whether the outer steps
+    replayed a recorded Fisher pass, and the seconds ``learn`` took."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # a parallel sampler's outer step uses every core
     th.set_num_threads(1)
-    env = gym.make("MAML-PointNav-v0", max_episode_steps=10)
-    model = MAMLTRPO("MlpPolicy", env, **POINT_NAV, **options)
-    model.learn(3 * model.steps_per_iteration)
-    assert digest(model) == expected
+    if record_fisher:
+        fisher.TRACE_MIN_SAMPLES = 0  # record at any size: these runs are small
+    if env == "ML10":
+        model = MAMLTRPO("MlpPolicy", "ML10-train-v0", **ML10, **{"n_workers": 1, **options})
+        iterations = 2
+    else:
+        point_nav = gym.make("MAML-PointNav-v0", max_episode_steps=10)
+        model = MAMLTRPO("MlpPolicy", point_nav, **POINT_NAV, **{"n_workers": 1, **options})
+        iterations = 3
+    start = time.perf_counter()
+    model.learn(iterations * model.steps_per_iteration)
+    return {
+        "digest": digest(model),
+        "cpu_capability": th.backends.cpu.get_cpu_capability(),
+        "replayed_recording": bool(fisher.TangentMap._recordings.get(model.policy)),
+        "seconds": time.perf_counter() - start,
+    }
 
 
-def test_two_ml10_iterations_end_with_the_pinned_parameters() -> None:
-    th.set_num_threads(1)
-    model = MAMLTRPO(
-        "MlpPolicy", "ML10-train-v0", seed=1, meta_batch_size=2, episodes_per_task=1, n_steps=40, n_workers=1
+def child_environment(portable: bool) -> dict[str, str]:
+    """The environment of a child that imports this checkout: under the portable numerics mode, or without any
+    of its variables (this machine's own kernels)."""
+    environment = {name: value for name, value in os.environ.items() if name not in PORTABLE_NUMERICS}
+    environment["PYTHONPATH"] = os.pathsep.join(sys.path)
+    return portable_numerics_env(environment) if portable else environment
+
+
+def run_case(env: str, options: dict[str, Any], record_fisher: bool = False, portable: bool = True) -> dict[str, Any]:
+    """:func:`train` in a fresh interpreter, started under the portable numerics mode (or, with ``portable``
+    false, without it: this machine's own kernels). The libraries read the mode when they load, so it cannot be
+    set in this process, which has loaded them."""
+    case = json.dumps({"env": env, "options": options, "record_fisher": record_fisher})
+    done = subprocess.run(
+        [sys.executable, "-m", MODULE, case],
+        cwd=ROOT,
+        env=child_environment(portable),
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
-    model.learn(2 * model.steps_per_iteration)
-    assert digest(model) == "7c129858215ba54e"
+    assert done.returncode == 0, done.stderr[-3000:]
+    result: dict[str, Any] = json.loads(done.stdout.splitlines()[-1])
+    if portable:
+        assert result["cpu_capability"] == "DEFAULT", f"ATen ran its {result['cpu_capability']} kernels instead"
+    return result
 
 
-@pytest.mark.parametrize(
-    ("options", "expected"),
-    [
-        ({}, "d991d583ebc5a616"),
-        ({"first_order": True}, "614ac0a70a65eecc"),
-        ({"num_inner_steps": 2}, "6e80192ca5856712"),
-    ],
-    ids=["second order", "first order", "two inner steps"],
-)
-def test_recorded_fisher_products_end_with_the_pinned_parameters(
-    options: dict[str, Any], expected: str, monkeypatch: pytest.MonkeyPatch
+PINNED = [
+    pytest.param("PointNav", {}, False, SECOND_ORDER, id="second order"),
+    pytest.param("PointNav", {"n_workers": 2}, False, SECOND_ORDER, id="two workers"),
+    pytest.param("PointNav", {"baseline": "linear"}, False, "a38a5911935c4c21", id="linear baseline"),
+    pytest.param("PointNav", {"first_order": True}, False, "1ce148c26b3891ea", id="first order"),
+    pytest.param("PointNav", {"num_inner_steps": 2}, False, "c8376ee56da1a1f2", id="two inner steps"),
+    pytest.param("ML10", {}, False, "6b827be8fe11c277", id="ML10"),
+    pytest.param("PointNav", {}, True, SECOND_ORDER, id="recorded Fisher, second order"),
+    pytest.param("PointNav", {"first_order": True}, True, "1ce148c26b3891ea", id="recorded Fisher, first order"),
+    pytest.param("PointNav", {"num_inner_steps": 2}, True, "c8376ee56da1a1f2", id="recorded Fisher, two inner steps"),
+]
+
+
+@pytest.mark.parametrize(("env", "options", "record_fisher", "expected"), PINNED)
+def test_short_runs_end_with_the_pinned_parameters_on_every_x86_64_cpu(
+    env: str, options: dict[str, Any], record_fisher: bool, expected: str
 ) -> None:
-    monkeypatch.setattr(fisher, "TRACE_MIN_SAMPLES", 0)  # record at any size: these runs are small
-    th.set_num_threads(1)
-    env = gym.make("MAML-PointNav-v0", max_episode_steps=10)
-    model = MAMLTRPO("MlpPolicy", env, **POINT_NAV, n_workers=1, **options)
-    model.learn(3 * model.steps_per_iteration)
-    assert fisher.TangentMap._recordings.get(model.policy), "the run did not replay a recording"
-    assert digest(model) == expected
+    result = run_case(env, options, record_fisher)
+    if record_fisher:
+        assert result["replayed_recording"], "the run did not replay a recording"
+    assert result["digest"] == expected
+
+
+def test_a_one_ulp_larger_inner_step_ends_with_other_parameters() -> None:
+    assert run_case("PointNav", {"inner_lr": ONE_ULP_LARGER_INNER_LR})["digest"] != SECOND_ORDER
+
+
+def test_the_readme_exports_the_portable_numerics_mode() -> None:
+    statement = re.search(r"^export ATEN_CPU_CAPABILITY=(?:.*\\\n)*.*$", (ROOT / "README.md").read_text(), re.MULTILINE)
+    assert statement is not None, "README has no line exporting the portable numerics mode"
+    words = shlex.split(statement.group().replace("\\\n", " "))
+    assert words[0] == "export"
+    assert dict(word.split("=", 1) for word in words[1:]) == PORTABLE_NUMERICS
+
+
+if __name__ == "__main__":
+    print(json.dumps(train(**json.loads(sys.argv[1]))))

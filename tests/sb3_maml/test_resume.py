@@ -9,6 +9,7 @@ import torch as th
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.baselines import BASELINES
+from tests.fresh_home import new_user_environment
 from tests.sb3_maml.conftest import TINY, point_nav
 
 
@@ -68,7 +69,8 @@ def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path
     straight, killed = tmp_path / "straight", tmp_path / "killed"
     assert main(["train", "--out", str(straight), *RUN]) == 0
 
-    process = subprocess.Popen([sys.executable, "-m", "sb3_maml.cli", "train", "--out", str(killed), *RUN])
+    argv = [sys.executable, "-m", "sb3_maml.cli", "train", "--out", str(killed), *RUN]
+    process = subprocess.Popen(argv, env=new_user_environment(tmp_path / "home"))
     deadline = time.time() + 300
     while not list((killed / "checkpoints").glob("maml_00002_*.zip")) and time.time() < deadline:
         time.sleep(0.05)

@@ -1,8 +1,12 @@
 # The two README commands: `make run` (the main job: the paper's experiment) and `make test`.
 # Both create .venv on first use. torch==2.13.0 is installed first: on these machines it is a CPU
 # build on local disk, while letting pip resolve `torch` freely can pull a CUDA build of several GB.
+# Elsewhere PyPI's torch==2.13.0 is that CUDA build; for the CPU build anywhere, take torch from PyTorch's
+# CPU wheel index: `make install TORCH_INDEX=https://download.pytorch.org/whl/cpu` (the default, empty, uses
+# pip's own configuration: what these machines, which reach no other index, need).
 
 PYTHON ?= python3
+TORCH_INDEX ?=
 VENV ?= .venv
 BIN := $(VENV)/bin
 
@@ -13,7 +17,7 @@ install: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet torch==2.13.0
+	$(BIN)/python -m pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/python -m pip install --quiet -e ".[test,plot,study,video,zoo,hub,ray]"
 	touch $@
 

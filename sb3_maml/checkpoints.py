@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 import os
 import pickle
 import re
@@ -23,11 +24,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar, cast
 
+from stable_baselines3.common import logger as sb3_logger
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import CSVOutputFormat, TensorBoardOutputFormat
+from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, TensorBoardOutputFormat, configure
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
+
+logger = logging.getLogger(__name__)
 
 CHECKPOINT_PATTERN = re.compile(r"maml_(\d+)_iterations\.zip$")
 
@@ -184,6 +188,30 @@ class ResumedTensorBoardOutputFormat(TensorBoardOutputFormat):
 
         self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
         self._is_closed = False
+
+
+def tensorboard_installed() -> bool:
+    """Whether SB3 can write tensorboard logs (the ``plot`` extra installs tensorboard; the core install does not)."""
+    return sb3_logger.SummaryWriter is not None
+
+
+def run_logger(out: Path, iteration: int | None = None, purge_step: int = 0) -> Logger:
+    """SB3's logger of a run directory: ``progress.csv``, and tensorboard's event files where tensorboard is
+    installed (without it the run logs to the csv alone, and says so).
+
+    :param iteration: for a resumed run, the checkpoint's iteration: the csv keeps its rows up to it
+        (:class:`ResumedCSVOutputFormat`) and tensorboard hides the events logged from ``purge_step`` on
+        (:class:`ResumedTensorBoardOutputFormat`). None: a new run, whose logs start empty.
+    """
+    tensorboard = tensorboard_installed()
+    if not tensorboard:
+        logger.info("tensorboard is not installed (pip install 'ml10-maml[plot]'): %s logs to progress.csv only", out)
+    if iteration is None:
+        return configure(str(out), ["csv", "tensorboard"] if tensorboard else ["csv"])
+    formats: list[KVWriter] = [ResumedCSVOutputFormat(str(out / "progress.csv"), iteration)]
+    if tensorboard:
+        formats.append(ResumedTensorBoardOutputFormat(str(out), purge_step=purge_step))
+    return Logger(str(out), formats)
 
 
 def truncated_history(path: Path, iteration: int) -> list[dict[str, Any]]:

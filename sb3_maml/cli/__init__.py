@@ -37,6 +37,7 @@ from sb3_maml.cli.options import (
 from sb3_maml.cli.study import add_study_command, run_study
 from sb3_maml.cli.video import add_video_command, run_video
 from sb3_maml.experiment import CONFIGS
+from sb3_maml.provenance import package_version
 from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
@@ -54,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version()}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     train = commands.add_parser(

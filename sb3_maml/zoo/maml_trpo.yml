@@ -13,6 +13,8 @@ ML10-train-v0:
   episodes_per_task: 10
   inner_lr: 0.1
   num_inner_steps: 1
+  learn_inner_lr: false
+  adapt_log_std: true
   first_order: false
   target_kl: 0.01
   baseline: value

@@ -1,21 +1,25 @@
-"""The RL Baselines3 Zoo launcher: a real rl_zoo3 run through ``python -m sb3_maml.zoo``."""
+"""The RL Baselines3 Zoo launcher: a real rl_zoo3 run through ``python -m sb3_maml.zoo``, and the zoo's enjoy and
+record_video acting with a maml_trpo model after adaptation."""
 
 from __future__ import annotations
 
-import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import gymnasium as gym
+import numpy as np
 import pytest
 import yaml
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.experiment import CONFIGS
+from sb3_maml.experiment import CONFIGS, Sampling
+from tests.fresh_home import new_user_environment
 
 pytest.importorskip("rl_zoo3", reason="the 'zoo' extra is not installed")
 
-from sb3_maml.zoo import CONFIG, zoo_arguments
+from sb3_maml.zoo import CONFIG, main, zoo_arguments
 
 ROOT = Path(__file__).parents[2]
 
@@ -25,7 +29,7 @@ def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_
     command = [sys.executable, "-m", "sb3_maml.zoo", "--algo", "maml_trpo", "--env", "MAML-PointNav-v0"]
     command += ["-n", "1600", "--seed", "0", "-f", str(tmp_path / "logs")]  # one iteration: 4 x 2 x 100 x 2
     command += ["-params", "meta_batch_size:4", "episodes_per_task:2", "n_workers:1"]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env = new_user_environment(tmp_path / "home")
     out = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     saved = tmp_path / "logs" / "maml_trpo" / "MAML-PointNav-v0_1" / "MAML-PointNav-v0.zip"
@@ -62,3 +66,86 @@ def test_ml10_zoo_config_is_the_papers_configuration_when_read_from_a_clone() ->
     assert ml10["n_timesteps"] == paper.iterations * steps_per_iteration
     (callback,) = ml10["callback"]
     assert callback["sb3_maml.callbacks.MetaEvalCallback"]["eval_env"] == paper.eval_env
+
+
+def zoo_folder(tmp_path: Path, env_id: str, **kwargs: object) -> Path:
+    """A zoo log folder holding an (untrained) maml_trpo model of ``env_id`` where the zoo's train saves one."""
+    run = tmp_path / "logs" / "maml_trpo" / f"{env_id}_1"
+    run.mkdir(parents=True)
+    MAMLTRPO("MlpPolicy", env_id, seed=0, n_workers=1, **kwargs).save(run / f"{env_id}.zip")  # type: ignore[arg-type]
+    return tmp_path / "logs"
+
+
+def zoo(command: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    out = subprocess.run(
+        [sys.executable, "-m", "sb3_maml.zoo", command, "--algo", "maml_trpo", *args],
+        cwd=cwd,
+        env=new_user_environment(cwd / "home"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
+def deterministic_return(policy: object, task: object) -> float:
+    env = gym.make("MAML-PointNav-v0")
+    env.unwrapped.set_task(task)  # type: ignore[attr-defined]
+    obs, _ = env.reset(seed=0)
+    total, done = 0.0, False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)  # type: ignore[attr-defined]
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total, done = total + float(reward), terminated or truncated
+    return total
+
+
+@pytest.mark.slow  # two zoo processes (rl_zoo3 imports optuna and more)
+def test_zoo_enjoy_acts_with_the_policy_adapted_to_its_envs_task_or_before_adaptation_when_asked(
+    tmp_path: Path,
+) -> None:
+    logs = zoo_folder(tmp_path, "MAML-PointNav-v0", meta_batch_size=2, episodes_per_task=2)
+    model = MAMLTRPO.load(logs / "maml_trpo" / "MAML-PointNav-v0_1" / "MAML-PointNav-v0.zip")
+    Sampling(n_workers=1).apply(model)
+    tasks_env = gym.make("MAML-PointNav-v0")
+    tasks_env.reset(seed=0)
+    tasks = tasks_env.unwrapped.sample_tasks(1)  # type: ignore[attr-defined]  # the zoo's env's task, seed 0
+    _, params = model.adaptation_rollouts(tasks, env=gym.make("MAML-PointNav-v0"), num_steps=1, seed=0)
+    expected = {
+        "after": deterministic_return(model.adapted_policy(params, task_index=0), tasks[0]),
+        "before": deterministic_return(model.policy, tasks[0]),
+    }
+    assert not np.isclose(expected["after"], expected["before"])  # the inner step changes what is shown
+
+    for when, extra in (("after", []), ("before", ["--adaptation-steps", "0"])):
+        args = ["--env", "MAML-PointNav-v0", "-f", str(logs), "-n", "100", "--no-render", *extra]
+        out = zoo("enjoy", *args, cwd=tmp_path)
+        assert f"maml_trpo acts {when}" in out.stderr
+        (shown,) = re.findall(r"Episode Reward: (\S+)", out.stdout)
+        assert shown == f"{expected[when]:.2f}", when
+
+
+@pytest.mark.slow  # a zoo process, an ML10 adaptation and offscreen rendering
+def test_zoo_record_video_films_a_maml_trpo_model_after_adaptation(tmp_path: Path) -> None:
+    pytest.importorskip("moviepy", reason="the 'video' extra is not installed")
+    from ml10_gym.rendering import ensure_gl_backend
+
+    try:
+        ensure_gl_backend()
+    except RuntimeError as error:
+        pytest.skip(str(error))
+    logs = zoo_folder(tmp_path, "ML10-door-close-v0", meta_batch_size=1, episodes_per_task=1)
+    videos = tmp_path / "videos"
+    args = ["--env", "ML10-door-close-v0", "-f", str(logs), "-n", "20", "-o", str(videos)]
+    out = zoo("record_video", *args, cwd=tmp_path)
+    assert "maml_trpo acts after 1 inner step(s) on each env's task (door-close goal " in out.stderr
+    (video,) = videos.glob("*.mp4")
+    assert video.name.startswith("final-model-maml_trpo-ML10-door-close-v0") and video.stat().st_size > 0
+
+
+def test_a_negative_number_of_adaptation_steps_is_refused_with_the_reason(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exited:
+        main(["enjoy", "--algo", "maml_trpo", "--env", "ML10-train-v0", "--adaptation-steps", "-1"])
+    assert exited.value.code == 2
+    assert "--adaptation-steps: must be >= 0, got -1" in capsys.readouterr().err

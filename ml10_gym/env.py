@@ -193,6 +193,9 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         if self._task is None:  # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
             self._task = sample_tasks(self.families, 1, np.random.default_rng(seed), self.benchmark_seed)[0]
         task = self._task
+        # No episode until this reset succeeds: _lend may give the held env back to the pool, where another
+        # meta-env can borrow it, before something below raises.
+        self._active, self._episode_task = None, None
         loan = self._lend(task)
         env = loan.env
         if seed is not None:
@@ -207,7 +210,9 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._active is None:
-            raise RuntimeError("ML10MetaEnv.step() called before reset(); call reset() after making the env")
+            raise RuntimeError(
+                "ML10MetaEnv.step() called before reset() (or after a reset that raised); call reset() first"
+            )
         if self._episode_over:
             raise RuntimeError("the episode is over (terminated or truncated); call reset() before stepping again")
         action = np.asarray(action)

@@ -41,8 +41,12 @@ class MetaEvalCallback(BaseCallback):
     :param deterministic: report episodes acting with the adapted policies' means (the inner steps still
         adapt on sampled episodes); default False, the paper's protocol (see
         :func:`~sb3_maml.evaluation.evaluate_adaptation`). Training itself is unaffected either way.
+    :param mean_action_episodes: also collect one episode per task and column acting with the policy's mean, for
+        the results' ``mean_action_success`` (``episodes_per_step`` sampled episodes per column: a tenth more of
+        an evaluation's steps at the default 10); ``action_std`` is recorded either way.
     :param best_model_save_path: if given, save the model with the best post-adaptation success there
-        (``best_model.zip``), for early stopping as the paper suggests.
+        (``best_model.zip``), for early stopping as the paper suggests. Evaluate on a validation env for that (e.g.
+        training tasks), never on the split you report: ``ml10-maml`` evaluates on held-out tasks and saves none.
     :param history_path: JSON file for the history.
     """
 
@@ -55,6 +59,7 @@ class MetaEvalCallback(BaseCallback):
         episodes_per_step: int = 10,
         seed: int = 0,
         deterministic: bool = False,
+        mean_action_episodes: bool = True,
         best_model_save_path: str | Path | None = None,
         history_path: str | Path | None = None,
         verbose: int = 0,
@@ -74,6 +79,7 @@ class MetaEvalCallback(BaseCallback):
         self.episodes_per_step = episodes_per_step
         self.seed = seed
         self.deterministic = deterministic
+        self.mean_action_episodes = mean_action_episodes
         self.best_model_save_path = Path(best_model_save_path) if best_model_save_path is not None else None
         self.history_path = Path(history_path) if history_path is not None else None
         self.history: list[dict[str, Any]] = []
@@ -118,6 +124,7 @@ class MetaEvalCallback(BaseCallback):
             self.seed,
             deterministic=self.deterministic,
             sampler=self._sampler,
+            mean_action_episodes=self.mean_action_episodes,
         )
         self._last_evaluated = iteration
         pre, post = result.mean_success(0), result.mean_success(-1)

@@ -114,3 +114,34 @@ def test_a_copy_has_the_same_task_and_no_episode_when_copied_mid_episode(how: st
     np.testing.assert_array_equal(twin.reset(seed=1)[0], env.reset(seed=1)[0])
     env.close()
     twin.close()
+
+
+def test_a_meta_env_whose_reset_raised_after_giving_its_env_back_steps_no_env_another_meta_env_borrowed() -> None:
+    pool = EnvPool()
+    source = ml10_gym.ML10MetaEnv(["reach", "push"])
+    source.reset(seed=0)
+    reach, push = sorted(source.sample_tasks(2), key=lambda t: t.family != "reach")
+    failing = ml10_gym.ML10MetaEnv(["reach", "push"])
+    failing._pool = pool
+    failing.reset(options={"task": reach})
+    lent = failing._active
+
+    def no_env(family: str) -> Any:
+        raise OSError(f"cannot build {family}")
+
+    failing._build = no_env  # type: ignore[method-assign]  # the reset gives reach's env back, then fails
+    with pytest.raises(OSError, match="cannot build push"):
+        failing.reset(options={"task": push})
+    other = ml10_gym.ML10MetaEnv("reach")
+    other._pool = pool
+    other.reset(options={"task": reach}, seed=1)  # borrows the env the failed reset gave back
+    assert other._active is lent
+    with pytest.raises(RuntimeError, match="before reset"):
+        failing.step(np.zeros(4, dtype=np.float32))
+    alone = ml10_gym.ML10MetaEnv("reach")
+    alone._pool = EnvPool()
+    alone.reset(options={"task": reach}, seed=1)
+    action = np.full(4, 0.5, dtype=np.float32)
+    assert_bitwise_equal(other.step(action), alone.step(action))  # the other meta-env's episode is its own
+    for env in (source, failing, other, alone):
+        env.close()

@@ -1,9 +1,12 @@
 """evaluate_adaptation and the untrained baseline: shapes, determinism, column 0, counting, adaptation helps,
-deterministic columns, and a baseline that differs from MAML only in the actor's initialisation."""
+deterministic columns, seeds of its own when given none, the action std and mean-action success beside the sampled
+success, and a baseline that differs from MAML only in the actor's initialisation."""
 
 from __future__ import annotations
 
+import io
 import json
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -18,6 +21,7 @@ from sb3_maml.evaluation import (
     evaluate_untrained_baseline,
     untrained_model,
 )
+from sb3_maml.task_stream import TaskStream
 from tests.sb3_maml.conftest import TINY, point_nav
 
 
@@ -164,3 +168,121 @@ def test_an_evaluation_in_worker_processes_gives_the_in_process_numbers(trained:
     np.testing.assert_array_equal(distributed.success, in_process.success)
     assert distributed.task_names == in_process.task_names
     assert by_id.returns.shape == in_process.returns.shape
+
+
+def test_an_evaluation_without_a_seed_leaves_the_training_that_follows_as_it_would_have_been() -> None:
+    evaluated = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    kwargs = {"adaptation_steps": 1, "episodes_per_step": 1, "n_tasks": 2, "seed": None}
+    evaluate_adaptation(evaluated, point_nav(), **kwargs)
+    evaluate_adaptation(evaluated, point_nav(), protocol="metaworld_plus", **kwargs)
+    evaluate_untrained_baseline(evaluated, point_nav(), **kwargs)
+    adaptation_rollouts(evaluated, point_nav().unwrapped.sample_tasks(2), point_nav(), num_steps=1, n_steps=10)
+    evaluated.learn(2 * evaluated.steps_per_iteration)
+    untouched = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)  # made after: it seeds the global generators
+    untouched.learn(2 * untouched.steps_per_iteration)
+    for name, value in untouched.policy.state_dict().items():
+        assert th.equal(evaluated.policy.state_dict()[name], value), name
+
+
+def test_a_model_not_trained_yet_scores_as_its_own_untrained_baseline_when_neither_is_given_a_seed() -> None:
+    # Its untrained baseline is the same policy: only other tasks or seeds could tell the two arms apart.
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    kwargs = {"adaptation_steps": 1, "episodes_per_step": 2, "n_tasks": 3, "seed": None}
+    results = []
+    for _ in range(2):  # alternately, as one compares them: the n-th evaluation of each arm gets the same draw
+        maml = evaluate_adaptation(model, point_nav(), **kwargs)
+        baseline = evaluate_untrained_baseline(model, point_nav(), **kwargs)
+        np.testing.assert_array_equal(maml.returns, baseline.returns)
+        assert isinstance(maml.seed, int) and baseline.seed == maml.seed  # recorded, so it can be repeated
+        results.append(maml)
+    assert results[0].seed != results[1].seed  # each evaluation draws new tasks and seeds
+    repeated = evaluate_adaptation(model, point_nav(), **{**kwargs, "seed": results[1].seed})
+    np.testing.assert_array_equal(repeated.returns, results[1].returns)
+    twin = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)  # deterministic for a given model
+    np.testing.assert_array_equal(evaluate_adaptation(twin, point_nav(), **kwargs).returns, results[0].returns)
+    buffer = io.BytesIO()
+    model.save(buffer)
+    buffer.seek(0)
+    loaded = MAMLTRPO.load(buffer, env=point_nav())  # a loaded model continues its evaluations' draws
+    next_seeds = [evaluate_adaptation(m, point_nav(), **kwargs).seed for m in (loaded, model)]
+    assert next_seeds[0] == next_seeds[1]
+
+
+def test_deterministic_evaluation_collects_one_episode_per_task_and_column_since_more_would_repeat_it(
+    trained: MAMLTRPO,
+) -> None:
+    kwargs = {"adaptation_steps": 1, "n_tasks": 3, "seed": 5, "deterministic": True}
+    result = evaluate_adaptation(trained, point_nav(), episodes_per_step=3, **kwargs)
+    np.testing.assert_array_equal(result.episodes, 1)
+    alone = evaluate_adaptation(trained, point_nav(), episodes_per_step=1, **kwargs)
+    np.testing.assert_array_equal(result.returns[:, 0], alone.returns[:, 0])  # the initialisation on the same resets
+    np.testing.assert_array_equal(result.mean_action_success, result.success)  # its columns act with the mean
+    plus = evaluate_adaptation(trained, point_nav(), protocol="metaworld_plus", **kwargs)
+    np.testing.assert_array_equal(plus.episodes, 1)
+
+
+def test_action_std_is_that_of_the_parameters_each_column_acted_with(trained: MAMLTRPO) -> None:
+    tasks = point_nav().unwrapped.sample_tasks(3)
+    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, tasks=tasks, seed=5)
+    _, adapted = adaptation_rollouts(trained, tasks, point_nav(), num_steps=1, n_steps=2 * 10, seed=5)
+    assert result.action_std is not None and result.action_std.shape == result.success.shape
+    np.testing.assert_allclose(result.action_std[:, 0], trained.policy.log_std.exp().mean().item(), rtol=1e-6)
+    np.testing.assert_allclose(result.action_std[:, 1], adapted["log_std"].exp().mean(dim=-1).numpy(), rtol=1e-6)
+    assert not np.allclose(result.action_std[:, 1], result.action_std[:, 0])  # the step moved log_std
+
+
+def test_a_step_that_only_shrinks_log_std_raises_sampled_success_but_not_mean_action_success(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)  # not trained: its mean actions stay near the origin
+
+    def shrink_log_std(rollouts: object, params: dict, step: int = 0) -> dict:
+        return {**params, "log_std": params["log_std"] - 3.0}
+
+    monkeypatch.setattr(model, "adapt", shrink_log_std)
+    near_start = [(0.0, 0.0), (0.02, 0.0), (0.0, -0.02), (-0.01, 0.01)]  # goals close to where the point starts
+    kwargs = {"adaptation_steps": 1, "episodes_per_step": 4, "tasks": near_start, "seed": 0}
+    result = evaluate_adaptation(model, point_nav(), **kwargs)
+    assert result.mean_success(1) > result.mean_success(0) + 0.25  # less exploration, no identification
+    assert result.mean_action_success is not None and result.mean_action_success.shape == result.success.shape
+    np.testing.assert_array_equal(result.mean_action_success[:, 1], result.mean_action_success[:, 0])
+    assert result.action_std is not None and (result.action_std[:, 1] < result.action_std[:, 0]).all()
+    family = result.by_family()["point-nav"]
+    assert family["action_std"] == pytest.approx(result.action_std.mean(axis=0).tolist())
+    assert family["mean_action_success"] == pytest.approx(result.mean_action_success.mean(axis=0).tolist())
+    again = AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict())))
+    np.testing.assert_array_equal(again.action_std, result.action_std)
+    np.testing.assert_array_equal(again.mean_action_success, result.mean_action_success)
+    without = evaluate_adaptation(model, point_nav(), mean_action_episodes=False, **kwargs)
+    assert without.mean_action_success is None and not without.to_dict()["mean_action_episodes"]
+    np.testing.assert_array_equal(without.returns, result.returns)  # the extra episodes change no sampled one
+    np.testing.assert_array_equal(without.action_std, result.action_std)  # free: no episode needed
+
+
+def test_a_discrete_policy_reports_mean_action_success_and_no_action_std() -> None:
+    model = MAMLTRPO("MlpPolicy", "TestBandit-v0", seed=0, **TINY)
+    result = evaluate_adaptation(model, "TestBandit-v0", adaptation_steps=1, episodes_per_step=2, n_tasks=2, seed=0)
+    assert result.action_std is None and "action_std" not in next(iter(result.by_family().values()))
+    assert result.mean_action_success is not None and result.mean_action_success.shape == (2, 2)
+    assert AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict()))).action_std is None
+
+
+def test_results_written_before_action_std_and_mean_action_success_load_without_them(trained: MAMLTRPO) -> None:
+    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=1, n_tasks=2, seed=0)
+    data = result.to_dict()
+    for key in ("action_std", "mean_action_success", "mean_action_episodes"):
+        data.pop(key, None)
+    old = AdaptationResult.from_dict(data)
+    assert old.action_std is None and old.mean_action_success is None
+    assert set(old.by_family()["point-nav"]) == {"returns", "success", "n_tasks"}
+    assert old.to_dict()["mean_action_success"] is None and not old.to_dict()["mean_action_episodes"]
+
+
+def test_a_task_stream_saved_before_evaluation_seeds_existed_loads_with_them_from_its_seed() -> None:
+    old = TaskStream(4)
+    del old._evaluations, old._evaluation_entropy  # what a model saved by an earlier version holds
+    loaded = pickle.loads(pickle.dumps(old))
+    assert loaded.evaluation_seed() == TaskStream(4).evaluation_seed()
+    assert loaded.evaluation_seed("untrained_baseline") == TaskStream(4).evaluation_seed("untrained_baseline")
+    with pytest.raises(ValueError, match="arm must be one of 'model', 'untrained_baseline', got 'maml'"):
+        loaded.evaluation_seed("maml")

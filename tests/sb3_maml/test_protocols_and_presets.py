@@ -13,6 +13,7 @@ import pytest
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.cli import build_parser
 from sb3_maml.cli.options import run_config
+from sb3_maml.envs.point_nav import SUCCESS_RADIUS
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
 from sb3_maml.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.meta_env import meta_vec_env
@@ -42,7 +43,13 @@ def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_ask
     assert all(len(r) == 10 for r in support.episode_returns)
     adapted = trained.adapt(support, initial)
     query = sampler.collect(chosen, adapted, 3 * 10, lambda *_: True, phase_seed(5, 1) + EVALUATION_SEED_OFFSET)
-    np.testing.assert_allclose(result.returns[:, 1], [np.mean(r) for r in query.episode_returns], rtol=1e-6)
+    # Each episode's return ends at its first success: PointNav's reward is minus the distance to the goal.
+    episodes = query.rewards.reshape(3, 3, 10).astype(np.float64)  # task, episode, step
+    succeeded = -episodes < SUCCESS_RADIUS
+    ends = np.where(succeeded.any(axis=2), succeeded.argmax(axis=2) + 1, 10)
+    assert (ends < 10).any()  # some episodes do end early
+    to_first_success = np.where(np.arange(10) < ends[..., None], episodes, 0.0).sum(axis=2)
+    np.testing.assert_allclose(result.returns[:, 1], to_first_success.mean(axis=1), rtol=1e-6)
     ours = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=3, n_tasks=3, seed=5)
     assert ours.extra["protocol"] == "ours"
     assert not np.allclose(ours.returns[:, 1], result.returns[:, 1])  # adapted on 3 episodes, not 10
@@ -135,3 +142,32 @@ def test_fitted_value_baseline_trains_the_actor_and_leaves_the_policys_value_net
     critic = [k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))]
     assert critic and all(np.array_equal(before[k], after[k]) for k in critic)
     assert any(not np.array_equal(before[k], after[k]) for k in model._actor_names)
+
+
+def test_metaworld_plus_episodes_end_at_the_first_success_as_metaworlds_evaluator_counts_them() -> None:
+    # On the bandit each pull of the task's arm succeeds with reward 1, others get 0: an episode summed to its
+    # first success returns exactly its success.
+    model = MAMLTRPO("MlpPolicy", "TestBandit-v0", seed=0, **TINY)
+    kwargs = {"adaptation_steps": 1, "n_tasks": 4, "seed": 0}
+    plus = evaluate_adaptation(model, "TestBandit-v0", protocol="metaworld_plus", **kwargs)
+    assert plus.success.any() and plus.extra["episodes_end_at_first_success"]
+    np.testing.assert_array_equal(plus.returns, plus.success)
+    ours = evaluate_adaptation(model, "TestBandit-v0", episodes_per_step=3, **kwargs)
+    assert not ours.extra["episodes_end_at_first_success"]
+    assert (ours.returns > ours.success).any()  # ours run to the time limit
+
+
+def test_metaworld_plus_averages_weight_families_equally_as_meta_world_plus_does() -> None:
+    facts = benchmark_facts("ML10-test-v0", "metaworld_plus")
+    assert facts["protocol"] == "metaworld_plus" and facts["family_weighted_means"]
+    assert not benchmark_facts("ML10-test-v0")["family_weighted_means"]
+    success = np.array([[0.0], [0.0], [0.0], [1.0]])  # three tasks of one family, one of another
+
+    def result(protocol: str) -> AdaptationResult:
+        extra = benchmark_facts("ML10-test-v0", protocol)
+        return AdaptationResult(["a", "a", "a", "b"], 10 * success, success, np.ones_like(success), 3, 0, extra=extra)
+
+    plus = result("metaworld_plus")
+    assert (plus.mean_success(), plus.mean_return()) == (0.5, 5.0)  # families 0 and 1
+    assert AdaptationResult.from_dict(json.loads(json.dumps(plus.to_dict()))).mean_success() == 0.5
+    assert result("ours").mean_success() == 0.25  # ours: every task alike

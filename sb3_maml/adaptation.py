@@ -34,6 +34,7 @@ from stable_baselines3.common.distributions import (
     Distribution,
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 from torch.func import functional_call, grad_and_value, vmap
 
@@ -99,7 +100,7 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
     :param obs: observations of shape (T, N, *obs_shape).
     :return: outputs of shape (T, N, action_dim).
     """
-    plan = _mlp_plan(policy)
+    plan = _mlp_plan(policy, strict=False)
     if plan is not None and all(f"{name}.weight" in batched_params for name, _ in plan if name):
         return _batched_mlp(policy, plan, batched_params, obs)
     module = _ActorOutput(policy)
@@ -111,27 +112,56 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
     return vmap(one_task)(prefixed, obs)
 
 
+STATELESS_ACTIVATIONS: tuple[type[nn.Module], ...] = (
+    nn.Tanh,
+    nn.ReLU,
+    nn.ELU,
+    nn.LeakyReLU,
+    nn.GELU,
+    nn.SiLU,
+    nn.Sigmoid,
+    nn.Softplus,
+    nn.Identity,
+)
+"""Modules :func:`is_plain_mlp` accepts between Linear layers: pure functions of their input. Any other module,
+even one without parameters (Dropout, BatchNorm without affine weights, a module with buffers), may hold state or
+randomness that a batched or recorded pass would freeze."""
+
+
 def is_plain_mlp(policy: ActorCriticPolicy) -> bool:
-    """Whether the actor path is parameter-free features, Linear layers and parameter-free activations
-    (SB3's MlpPolicy): then :func:`actor_outputs` runs it as batched matrix products, and it holds no state
-    besides the parameters it is given."""
+    """Whether the actor path is SB3's flattening features, Linear layers and :data:`STATELESS_ACTIVATIONS` (SB3's
+    MlpPolicy): then :func:`actor_outputs` runs it as batched matrix products, and it holds no state besides the
+    parameters it is given."""
     return _mlp_plan(policy) is not None
 
 
-def _mlp_plan(policy: ActorCriticPolicy) -> list[tuple[str, nn.Module]] | None:
-    """The actor path as (parameter prefix, module) steps, if it is parameter-free features, then Linear layers
-    and parameter-free activations (SB3's MlpPolicy); None for anything else."""
-    if any(True for _ in policy.pi_features_extractor.parameters()):
+def actor_structure(policy: ActorCriticPolicy) -> str:
+    """The actor path's module structure as text (layer types, sizes, activations): part of the key under which a
+    recorded pass is kept, so that two policies of other structures never share one."""
+    return repr((policy.pi_features_extractor, policy.mlp_extractor.policy_net, policy.action_net))
+
+
+def _mlp_plan(policy: ActorCriticPolicy, strict: bool = True) -> list[tuple[str, nn.Module]] | None:
+    """The actor path as (parameter prefix, module) steps, if it is parameter-free features, then Linear layers and
+    parameter-free modules; None for anything else. ``strict`` (what a recording needs): only SB3's flattening
+    features and :data:`STATELESS_ACTIVATIONS` between the layers. The batched matrix products of
+    :func:`actor_outputs` call each module as it is, so they take any parameter-free one (Dropout included)."""
+    extractor = policy.pi_features_extractor
+    if any(True for _ in extractor.parameters()):
+        return None
+    if strict and (type(extractor) is not FlattenExtractor or any(True for _ in extractor.buffers())):
         return None
     steps: list[tuple[str, nn.Module]] = []
     for name, module in policy.mlp_extractor.policy_net.named_children():
-        if isinstance(module, nn.Linear):
+        if isinstance(module, nn.Linear) and (not strict or type(module) is nn.Linear):
             steps.append((f"mlp_extractor.policy_net.{name}", module))
         elif any(True for _ in module.parameters()):
             return None
-        else:
+        elif not strict or (type(module) in STATELESS_ACTIVATIONS and not any(True for _ in module.buffers())):
             steps.append(("", module))
-    if not isinstance(policy.action_net, nn.Linear):
+        else:
+            return None
+    if not isinstance(policy.action_net, nn.Linear) or (strict and type(policy.action_net) is not nn.Linear):
         return None
     return [*steps, ("action_net", policy.action_net)]
 
@@ -247,18 +277,24 @@ def adapt_parameters(
     inner_lr: float,
     second_order: bool = True,
     adapt: Collection[str] | None = None,
+    log_step_sizes: th.Tensor | None = None,
+    first_step: int = 0,
 ) -> tuple[Params, list[th.Tensor]]:
     """One vanilla policy-gradient step per task and entry of ``steps``, all tasks at once:
-    ``theta' = theta - inner_lr * grad inner_loss(theta)``.
+    ``theta' = theta - alpha * grad inner_loss(theta)``, with ``alpha = inner_lr``, or with learned step sizes.
 
-    A pure function of ``batched_params``: differentiable through the gradient too when ``second_order`` (MAML),
-    or with the gradient held constant (first-order MAML, whose Jacobian is the identity), under ``torch.func``
-    transforms and ordinary autograd alike. Each task's loss depends only on its own slice, so the gradient of
-    their sum gives every task's gradient in one pass.
+    A pure function of ``batched_params`` (and of ``log_step_sizes``): differentiable through the gradient too when
+    ``second_order`` (MAML), or with the gradient held constant (first-order MAML, whose Jacobian is the identity),
+    under ``torch.func`` transforms and ordinary autograd alike. Each task's loss depends only on its own slice, so
+    the gradient of their sum gives every task's gradient in one pass.
 
     :param batched_params: (T, ...) parameters, one set per task.
     :param steps: the data of each step, collected with the parameters that step starts from.
     :param adapt: names of the parameters to step; the others pass through unchanged (default: all).
+    :param log_step_sizes: learned step sizes (Meta-SGD, Li et al. 2017, per tensor and per step as in Antoniou et
+        al. 2019): ``(S, P)`` logarithms, row ``s`` for inner step ``s``, column ``j`` for the ``j``-th stepped
+        parameter (:func:`stepped_names`); steps past the last row use it. None: ``inner_lr`` for every step.
+    :param first_step: the index of ``steps[0]`` among the inner steps (which row of ``log_step_sizes`` it uses).
     :return: the adapted (T, ...) parameters and each step's per-task losses before it (T,).
     """
 
@@ -267,16 +303,41 @@ def adapt_parameters(
         return losses.sum(), losses
 
     params, losses = dict(batched_params), []
-    for data in steps:
+    stepped = stepped_names(params, adapt)
+    for index, data in enumerate(steps):
         gradients, (_, step_losses) = grad_and_value(total_loss, has_aux=True)(params, data)
+        if log_step_sizes is None:
+            sizes: dict[str, float | th.Tensor] = dict.fromkeys(stepped, inner_lr)
+        else:
+            row = log_step_sizes[min(first_step + index, log_step_sizes.shape[0] - 1)].exp()
+            sizes = {name: row[j] for j, name in enumerate(stepped)}
         params = {
             name: p
-            if adapt is not None and name not in adapt
-            else p - inner_lr * (gradients[name] if second_order else gradients[name].detach())
+            if name not in sizes
+            else p - sizes[name] * (gradients[name] if second_order else gradients[name].detach())
             for name, p in params.items()
         }
         losses.append(step_losses.detach())
     return params, losses
+
+
+def stepped_names(params: Collection[str], adapt: Collection[str] | None = None) -> list[str]:
+    """The names of ``params`` that the inner step moves, in ``params``' order: the columns of learned step sizes.
+
+    >>> stepped_names(["w", "b", "log_std"], adapt={"w", "log_std"})
+    ['w', 'log_std']
+    """
+    return [name for name in params if adapt is None or name in adapt]
+
+
+def initial_log_step_sizes(inner_lr: float, num_steps: int, n_stepped: int) -> th.Tensor:
+    """Learned step sizes' starting point: every step size ``inner_lr``, as ``(num_steps, n_stepped)`` logarithms.
+
+    >>> initial_log_step_sizes(0.1, 2, 3).exp()
+    tensor([[0.1000, 0.1000, 0.1000],
+            [0.1000, 0.1000, 0.1000]])
+    """
+    return th.full((num_steps, n_stepped), math.log(inner_lr))
 
 
 def inner_step(

@@ -9,10 +9,8 @@ import contextlib
 import dataclasses
 import json
 import logging
-import platform
 import time
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +18,6 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import CallbackList
-from stable_baselines3.common.logger import Logger, configure
 
 from ml10_gym import TEST_TASKS, check_episode_limit
 from ml10_gym.tasks import check_family
@@ -28,9 +25,8 @@ from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.checkpoints import (
     IterationCheckpoint,
-    ResumedCSVOutputFormat,
-    ResumedTensorBoardOutputFormat,
     newest_checkpoint,
+    run_logger,
     save_atomically,
     truncated_history,
     write_json_atomic,
@@ -38,6 +34,7 @@ from sb3_maml.checkpoints import (
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline, evaluation_sampler
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.protocols import PROTOCOLS, benchmark_facts
+from sb3_maml.provenance import provenance, record_resume
 from sb3_maml.reporting.report import make_report
 from sb3_maml.reporting.run_figures import lists_figures
 from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
@@ -53,6 +50,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # (docs/runs/2026-12-14-baseline-comparison-40-iterations/results.md).
     "tuned": {"baseline": "linear"},
 }
+# The multi-task control of the tuned preset (issue 21): the same policy, baseline and outer TRPO step on the tasks'
+# data, without an inner step; evaluated after the same inner steps as MAML. It follows the tuned preset.
+PRESETS["multitask"] = {**PRESETS["tuned"], "num_inner_steps": 0, "learn_inner_lr": False}
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 
 
@@ -68,6 +68,11 @@ class ExperimentConfig:
     max_episode_steps: int = 150
     inner_lr: float = 0.1
     num_inner_steps: int = 1
+    """Inner steps in training (0: the multi-task control, evaluated after ``reported_steps`` steps)."""
+    learn_inner_lr: bool = False
+    """Meta-learn a step size per adapted tensor and inner step (``MAMLTRPO(learn_inner_lr=True)``)."""
+    adapt_log_std: bool = True
+    """Whether the inner step adapts the Gaussian's ``log_std``."""
     target_kl: float = 0.01
     first_order: bool = False
     baseline: Baseline = "value"
@@ -115,7 +120,9 @@ class ExperimentConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if f.type == "int":  # the annotation's text (postponed annotations)
-                check_int(f.name, getattr(self, f.name))
+                check_int(f.name, getattr(self, f.name), minimum=0 if f.name == "num_inner_steps" else 1)
+        if self.learn_inner_lr and self.num_inner_steps == 0:
+            raise ValueError("learn_inner_lr needs num_inner_steps >= 1 (0 inner steps: nothing to learn)")
         check_episode_limit(self.max_episode_steps)
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {self.protocol!r}")
@@ -125,12 +132,20 @@ class ExperimentConfig:
             raise TypeError(f"video_families must be a sequence of family names, got {self.video_families!r}")
         object.__setattr__(self, "video_families", tuple(check_family(f) for f in self.video_families))  # json: a list
 
+    @property
+    def reported_steps(self) -> int:
+        """The inner steps after which a run's success is reported and evaluated during training: the trained
+        ``num_inner_steps``, or 1 for the multi-task control (which trains with none)."""
+        return max(1, self.num_inner_steps)
+
     def model_kwargs(self) -> dict[str, Any]:
         return {
             "meta_batch_size": self.meta_batch_size,
             "episodes_per_task": self.episodes_per_task,
             "inner_lr": self.inner_lr,
             "num_inner_steps": self.num_inner_steps,
+            "learn_inner_lr": self.learn_inner_lr,
+            "adapt_log_std": self.adapt_log_std,
             "target_kl": self.target_kl,
             "first_order": self.first_order,
             "baseline": self.baseline,
@@ -210,11 +225,6 @@ def with_preset(config: ExperimentConfig, preset: str) -> ExperimentConfig:
     return dataclasses.replace(config, preset=preset, **PRESETS[preset])
 
 
-def _versions() -> dict[str, str]:
-    packages = ("ml10-maml", "metaworld", "mujoco", "gymnasium", "stable-baselines3", "sb3-contrib", "torch")
-    return {p: metadata.version(p) for p in packages} | {"python": platform.python_version()}
-
-
 def train(
     out: Path,
     config: ExperimentConfig,
@@ -240,11 +250,8 @@ def train(
         sampling.apply(model)
         done = model._n_updates
         history = truncated_history(history_path, done)
-        formats = [
-            ResumedCSVOutputFormat(str(out / "progress.csv"), done),
-            ResumedTensorBoardOutputFormat(str(out), purge_step=model.num_timesteps + 1),
-        ]
-        model.set_logger(Logger(str(out), formats))
+        model.set_logger(run_logger(out, iteration=done, purge_step=model.num_timesteps + 1))
+        record_resume(out / "config.json")
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:
         out.mkdir(parents=True, exist_ok=True)
@@ -254,23 +261,24 @@ def train(
                 "config": dataclasses.asdict(config),
                 "seed": seed,
                 "sampling": dataclasses.asdict(sampling),
-                "versions": _versions(),
+                **provenance(),
                 "started": time.ctime(),
             },
         )
         model = MAMLTRPO("MlpPolicy", env, seed=seed, **config.model_kwargs(), **sampling.model_kwargs())
-        model.set_logger(configure(str(out), ["csv", "tensorboard"]))
+        model.set_logger(run_logger(out))
         history = []
     evaluations = MetaEvalCallback(
         gym.make(config.eval_env, max_episode_steps=config.max_episode_steps),
         eval_freq=config.eval_freq,
         n_tasks=config.eval_tasks,
-        adaptation_steps=config.num_inner_steps,
+        adaptation_steps=config.reported_steps,
         episodes_per_step=config.eval_episodes,
         seed=seed,
         deterministic=config.deterministic_eval,
         history_path=history_path,
-        best_model_save_path=out,
+        # No best_model.zip: these evaluations are on the held-out split that is reported, and choosing a model
+        # there would be early stopping on the test set.
     )
     evaluations.history = history
     evaluations.best_success = max(
@@ -299,13 +307,14 @@ def final_evaluation(
         "seed": seed,
         "deterministic": config.deterministic_eval,
         "protocol": config.protocol,
+        "mean_action_episodes": True,  # sampled vs mean-action success, paired (AdaptationResult.mean_action_success)
     }
     results: dict[str, Any] = {
         "test": {},
         "seed": seed,
         "deterministic": config.deterministic_eval,
         "protocol": config.protocol,
-        **benchmark_facts(test_env),
+        **benchmark_facts(test_env, config.protocol),
     }
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
@@ -374,7 +383,7 @@ def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed
             model,
             out / "videos",
             families=config.video_families,
-            steps=config.num_inner_steps,
+            steps=config.reported_steps,
             seed=seed,
             max_episode_steps=config.max_episode_steps,
         )

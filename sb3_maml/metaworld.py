@@ -50,11 +50,13 @@ class MetaWorldAgent:
         self.deterministic = deterministic
         self._params: Params | None = None
         self._transitions: list[Timestep] = []
+        self._adaptations = 0
 
     def init(self) -> None:
         """Start a new evaluation: every env acts with the meta-learned initialisation again."""
         self._params = None
         self._transitions = []
+        self._adaptations = 0  # inner steps taken since init: which learned step sizes the next one uses
 
     def _current_params(self, n_envs: int) -> Params:
         if self._params is None or next(iter(self._params.values())).shape[0] != n_envs:
@@ -102,7 +104,8 @@ class MetaWorldAgent:
             episode_starts=starts.T.copy(),
             log_probs=self._stacked(lambda t: t.aux_policy_outputs["log_probs"]),
         )
-        self._params = self.model.adapt(rollouts, self._current_params(n_envs))
+        self._params = self.model.adapt(rollouts, self._current_params(n_envs), step=self._adaptations)
+        self._adaptations += 1
         self._transitions = []
 
     def _stacked(self, field: Callable[[Timestep], np.ndarray]) -> np.ndarray:

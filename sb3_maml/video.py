@@ -221,7 +221,8 @@ def adaptation_video(
         ``lever-pull``); a training family works too.
     :param out_dir: where to write the files (created if missing).
     :param task_index: which of the family's 50 goal variations.
-    :param steps: inner steps for the right panel (default: the model's ``num_inner_steps``).
+    :param steps: inner steps for the right panel (default: the model's ``reported_steps``: its ``num_inner_steps``,
+        1 for the multi-task control).
     :param seed: seed of the adaptation rollouts and of the rendered episodes.
     :param max_episode_steps: the episode length of adaptation and of the rendered episodes.
     :param size: each panel's width and height in pixels.
@@ -232,7 +233,7 @@ def adaptation_video(
     family = check_family(family)
     if not 0 <= task_index < GOALS_PER_FAMILY:
         raise ValueError(f"task_index must be between 0 and {GOALS_PER_FAMILY - 1}, got {task_index}")
-    steps = model.num_inner_steps if steps is None else steps
+    steps = model.reported_steps if steps is None else steps
     if steps < 1:
         raise ValueError(f"steps (inner steps of the adapted panel) must be >= 1, got {steps}")
     _encoders()  # fail before any rollout if the extra is missing

@@ -1,9 +1,11 @@
-"""The baseline comparison table of issue 13 from run directories (finished or still running).
+"""The comparison table of runs that differ in their configuration (issue 13's baselines, issue 21's levers), from
+run directories (finished or still running).
 
     python scripts/baseline_table.py ~/ml10-runs/baselines/{value,linear,fitted_value}-seed{0,1}
     python scripts/baseline_table.py --upto 50 runs/study/seed-0 runs/compare/linear-seed0
 
-Per run and per baseline (the mean over its runs): post-adaptation return and success over the last
+Per run and per arm (the configuration's fields that differ from the paper's, e.g. ``baseline=linear
+learn_inner_lr=True``; the mean over its runs): post-adaptation return and success over the last
 ``--last`` iterations, post- minus pre-adaptation return and success over the same iterations, and held-out success
 before and after one step at the run's last ``--evals`` held-out evaluations (their mean). ``--upto N``
 reads a longer run as if it had stopped after N iterations (its rows and evaluations up to N), so that a
@@ -19,7 +21,28 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_maml.experiment import CONFIGS
 from sb3_maml.reporting.report import RunLogs
+
+NOT_AN_ARM = {"iterations", "preset", "video_families", "eval_freq", "eval_tasks", "eval_episodes", "checkpoint_freq"}
+"""Configuration fields that do not make runs different arms (budget, bookkeeping, evaluation schedule)."""
+
+
+def arm(config: dict[str, object]) -> str:
+    """The fields of a recorded configuration that differ from the paper's, as ``name=value`` words.
+
+    >>> arm({"baseline": "linear", "iterations": 40, "inner_lr": 0.1})
+    'baseline=linear'
+    >>> arm({})
+    'paper'
+    """
+    paper = CONFIGS["paper"]
+    changed = [
+        f"{name}={value}"
+        for name, value in sorted(config.items())
+        if name not in NOT_AN_ARM and hasattr(paper, name) and getattr(paper, name) != value
+    ]
+    return " ".join(changed) or "paper"
 
 
 def run_row(directory: Path, last: int, upto: int | None = None, evals: int = 1) -> dict[str, float | int | str]:
@@ -36,12 +59,12 @@ def run_row(directory: Path, last: int, upto: int | None = None, evals: int = 1)
 
     evaluations = history[-evals:]
     success = (
-        np.concatenate([np.asarray(e["result"]["success"])[:, :2] for e in evaluations])
+        np.concatenate([np.asarray(e["result"]["success"])[:, [0, -1]] for e in evaluations])
         if evaluations
         else np.full((1, 2), np.nan)
     )
     return {
-        "baseline": logs.config["config"]["baseline"],
+        "arm": arm(logs.config["config"]),
         "seed": logs.config["seed"],
         "iterations": len(progress),
         "post_return": mean("meta/post_adapt_return"),
@@ -59,22 +82,22 @@ COLUMNS = ("post_return", "post_success", "gain_return", "gain_success", "held_o
 
 def table(rows: list[dict[str, float | int | str]], last: int) -> str:
     header = (
-        f"| baseline | seed | iterations | post-adaptation return (last {last}) | post-adaptation success % "
+        f"| arm | seed | iterations | post-adaptation return (last {last}) | post-adaptation success % "
         f"(last {last}) | post - pre return (last {last}) | post - pre success, points (last {last}) "
-        "| held-out success % before -> after 1 step (at iterations) |"
+        "| held-out success % before -> after the trained inner steps (1 for the multi-task control; at iterations) |"
     )
     lines = [header, "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in rows:
         lines.append(
-            f"| {r['baseline']} | {r['seed']} | {r['iterations']} | {r['post_return']:.1f} | {r['post_success']:.1f} "
+            f"| {r['arm']} | {r['seed']} | {r['iterations']} | {r['post_return']:.1f} | {r['post_success']:.1f} "
             f"| {r['gain_return']:+.1f} | {r['gain_success']:+.1f} | {r['held_out_before']:.1f} -> "
             f"{r['held_out_success']:.1f} "
             f"({r['held_out_at']}) |"
         )
-    by_baseline: dict[str, list[dict[str, float | int | str]]] = defaultdict(list)
+    by_arm: dict[str, list[dict[str, float | int | str]]] = defaultdict(list)
     for r in rows:
-        by_baseline[str(r["baseline"])].append(r)
-    for name, group in by_baseline.items():
+        by_arm[str(r["arm"])].append(r)
+    for name, group in by_arm.items():
         means = {c: float(np.mean([float(r[c]) for r in group])) for c in COLUMNS}
         lines.append(
             f"| **{name}** (mean of {len(group)}) | | | {means['post_return']:.1f} | {means['post_success']:.1f} "

@@ -121,7 +121,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         ValueError,
         "protocol must be one of 'ours', 'metaworld_plus', got 'metaworld'",
     ),
-    "unknown-preset": (lambda tmp: _preset("fast"), ValueError, "preset must be one of 'paper', 'tuned', got 'fast'"),
+    "unknown-preset": (
+        lambda tmp: _preset("fast"),
+        ValueError,
+        "preset must be one of 'paper', 'tuned', 'multitask', got 'fast'",
+    ),
 }
 
 

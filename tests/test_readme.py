@@ -3,17 +3,23 @@
 The blocks show the paper's budgets (hours of training); this test shrinks them by substituting the exact
 strings in :data:`SHRINK`, each of which must occur in the README, so that a changed block fails here instead of
 being skipped. Nothing else is changed: the imports, the calls and their order are the README's.
+
+Each block runs as a new user's first program: in a fresh, empty home directory (``tests/fresh_home.py``). It must
+print nothing on stderr, except what a first use of Ray prints there: a block that starts a local Ray makes the
+user's authentication token, as Ray does on first use, and Ray says where it saved it, in one line of its own log
+format (:data:`FIRST_RAY_USE`); that line, naming the new home's ``.ray/auth_token``, and nothing else.
 """
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tests.fresh_home import new_user_environment
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 TINY = "meta_batch_size=2, episodes_per_task=1, n_steps=30"
@@ -29,6 +35,11 @@ SHRINK = {
     "adaptation_steps=3, n_tasks=20": "adaptation_steps=3, episodes_per_step=1, n_tasks=2",
     "num_evals=10": "num_evals=1",
 }
+
+
+FIRST_RAY_USE = re.compile(r"\[[^\]\n]*\] \w+\.cc:\d+: Generated new authentication token and saved to (\S+)\n")
+"""Ray's one line on stderr when a local ``ray.init`` finds no token (Ray 2.6x: its C++ log's
+``[time level pid tid] file.cc:line: message``)."""
 
 
 def python_blocks() -> list[str]:
@@ -50,9 +61,39 @@ def test_every_budget_substitution_matches_the_readme() -> None:
 def test_a_readme_block_runs_as_a_plain_file_and_exits_quietly(index: int, tmp_path: Path) -> None:
     script = tmp_path / "snippet.py"
     script.write_text(shrunk(python_blocks()[index]))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    (tmp_path / "docs").symlink_to(README.parent / "docs")  # as from the clone's root: the published models
+    home = tmp_path / "home"
     result = subprocess.run(
-        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env
+        [sys.executable, str(script)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=new_user_environment(home),
     )
     assert result.returncode == 0, result.stderr[-3000:]
-    assert result.stderr == "", result.stderr[-3000:]
+    if "RaySampler" in python_blocks()[index]:  # it starts a local Ray
+        first_use = FIRST_RAY_USE.fullmatch(result.stderr)
+        assert first_use is not None, result.stderr[-3000:]
+        assert first_use.group(1) == str(home / ".ray" / "auth_token")
+        assert (home / ".ray" / "auth_token").stat().st_size > 0
+    else:
+        assert result.stderr == "", result.stderr[-3000:]
+
+
+def published_model_commands() -> list[list[str]]:
+    """The ``ml10-maml`` command lines of the README's first step (the published model)."""
+    text = README.read_text()
+    section = text[text.index("## A first step in minutes") :].split("\n## ", 1)[0]
+    block = re.findall(r"```bash\n(.*?)```", section, flags=re.DOTALL)[0]
+    return [line.split()[1:] for line in block.splitlines() if line.startswith("ml10-maml ")]
+
+
+def test_the_first_steps_published_model_is_committed_and_its_commands_parse() -> None:
+    from sb3_maml.cli import build_parser
+
+    commands = published_model_commands()
+    assert [c[0] for c in commands] == ["evaluate", "video"]
+    for argv in commands:
+        args = build_parser().parse_args(argv)
+        assert (README.parent / args.model).is_file(), args.model

@@ -41,7 +41,7 @@ def test_a_longer_run_is_read_as_if_it_had_stopped_after_upto_iterations(tmp_pat
     table = script("baseline_table")
     row = table.run_row(write_run(tmp_path / "run", 300), last=10, upto=40, evals=2)
     # iterations 31-40: pre return 35.5 on average, post 71; held-out evaluations at 30 and 40
-    assert row["iterations"] == 40 and row["baseline"] == "linear" and row["seed"] == 3
+    assert row["iterations"] == 40 and row["arm"] == "baseline=linear" and row["seed"] == 3
     assert row["post_return"] == pytest.approx(71.0) and row["gain_return"] == pytest.approx(35.5)
     assert row["post_success"] == pytest.approx(71.0) and row["gain_success"] == pytest.approx(35.5)
     assert row["held_out_before"] == pytest.approx(35.0) and row["held_out_success"] == pytest.approx(70.0)
@@ -53,3 +53,12 @@ def test_a_run_shorter_than_upto_is_refused_with_its_length(tmp_path: Path) -> N
     table = script("baseline_table")
     with pytest.raises(SystemExit, match="has 20 iterations, fewer than --upto 40"):
         table.run_row(write_run(tmp_path / "run", 20), last=10, upto=40)
+
+
+def test_an_arm_is_named_by_what_differs_from_the_paper_configuration() -> None:
+    table = script("baseline_table")
+    assert table.arm({"baseline": "linear", "learn_inner_lr": True, "iterations": 40, "seed": 1}) == (
+        "baseline=linear learn_inner_lr=True"
+    )
+    assert table.arm({"baseline": "value", "num_inner_steps": 1, "preset": "paper"}) == "paper"
+    assert table.arm({"num_inner_steps": 0, "baseline": "linear"}) == "baseline=linear num_inner_steps=0"

@@ -37,6 +37,7 @@ def number(kind: type, low: float, high: float | None = None, above_low: bool = 
 
 
 POSITIVE_INT = number(int, 1)
+NON_NEGATIVE_INT = number(int, 0)
 POSITIVE_FLOAT = number(float, 0.0, above_low=True)
 EPISODE_STEPS = number(int, 1, MAX_EPISODE_STEPS)
 
@@ -75,7 +76,27 @@ def training_options(parser: argparse.ArgumentParser) -> None:
         help=f"episode length, 1-{MAX_EPISODE_STEPS} (paper: {paper.max_episode_steps})",
     )
     group.add_argument("--inner-lr", type=POSITIVE_FLOAT, help=f"inner step size (paper: {paper.inner_lr})")
-    group.add_argument("--num-inner-steps", type=POSITIVE_INT, help=f"inner steps (paper: {paper.num_inner_steps})")
+    group.add_argument(
+        "--num-inner-steps",
+        type=NON_NEGATIVE_INT,
+        help=f"inner steps in training (paper: {paper.num_inner_steps}); 0 trains the multi-task control (TRPO on "
+        "the tasks' data without an inner step), evaluated after one inner step of --inner-lr like MAML",
+    )
+    group.add_argument(
+        "--learn-inner-lr",
+        action="store_true",
+        default=None,
+        help="meta-learn one inner step size per adapted parameter tensor and inner step, starting at --inner-lr "
+        "(Meta-SGD / MAML++'s per-layer per-step rates; paper: one fixed size)",
+    )
+    group.add_argument(
+        "--no-adapt-log-std",
+        dest="adapt_log_std",
+        action="store_const",
+        const=False,
+        default=None,
+        help="keep the Gaussian's log_std out of the inner step (the outer step still trains it; paper: adapted)",
+    )
     group.add_argument("--target-kl", type=POSITIVE_FLOAT, help=f"outer KL bound (paper: {paper.target_kl})")
     group.add_argument(
         "--first-order", action="store_true", default=None, help="first-order MAML (paper: second order)"

@@ -28,12 +28,14 @@ def add_study_command(commands: argparse._SubParsersAction) -> None:
 
     study = commands.add_parser(
         "study",
-        help="reproduce once per seed (resumable), then aggregate: IQM and mean with 95%% intervals",
+        help="reproduce once per seed (resumable), then aggregate: mean and IQM with intervals over seeds",
         description="Run `reproduce` once per seed into OUT/seed-<k>/, one seed after another; running the same "
         "command again (or --resume OUT) keeps finished seeds and resumes an interrupted one from its checkpoint. "
-        "Then aggregate the finished seeds into study.json, study.md and two figures: for training and held-out "
-        "tasks after 0-3 adaptation steps, the IQM and mean success with 95% stratified-bootstrap intervals "
-        "(rliable), the gain over no adaptation, per-family means, the untrained baseline and the paper's numbers.",
+        "Then aggregate the finished seeds into study.json, study.md and three figures: for training and held-out "
+        "tasks after 0-3 adaptation steps, the mean success with a 95% t-interval over the seeds' means and the IQM "
+        "with a 95% seed-level bootstrap (whole seeds resampled), the gain over no adaptation paired per seed, "
+        "per-family means with the range over seeds (fewer than 5 seeds), the untrained baseline, the paper's "
+        "numbers, and a figure of each seed's success before and after adaptation.",
     )
     where = study.add_mutually_exclusive_group(required=True)
     where.add_argument("--out", type=Path, help="study directory (one seed-<k>/ run directory per seed)")
@@ -71,7 +73,8 @@ def add_study_command(commands: argparse._SubParsersAction) -> None:
         "--bootstrap-reps",
         type=POSITIVE_INT,
         default=DEFAULT_REPS,
-        help=f"bootstrap replications of the intervals (default {DEFAULT_REPS})",
+        help=f"seed-bootstrap replicates of the IQM's interval (default {DEFAULT_REPS}); with up to 4 seeds every "
+        "ordered resample of the seeds is used instead (exact)",
     )
     study.add_argument(
         "--bootstrap-seed", type=int, default=DEFAULT_SEED, help=f"seed of the bootstrap (default {DEFAULT_SEED})"

@@ -44,6 +44,9 @@ class AdaptedOutputs:
 
     A pure function of ``theta`` (the inner steps are :func:`sb3_maml.adaptation.adapt_parameters`, the same
     function collection adapts with), so that ``jvp`` and ``vjp`` compose with it.
+
+    :param step_size_name: with learned inner step sizes, the entry of ``names`` that holds their logarithms
+        (``(S, P)``, see :func:`~sb3_maml.adaptation.adapt_parameters`); they are meta-parameters like the others.
     """
 
     def __init__(
@@ -56,8 +59,10 @@ class AdaptedOutputs:
         post_observations: th.Tensor,
         inner_lr: float,
         second_order: bool,
+        step_size_name: str | None = None,
     ) -> None:
         self.policy, self.names, self.like = policy, list(names), list(like)
+        self.step_size_name = step_size_name
         self.adapted_names = set(adapted_names)
         self.inner, self.post_observations = list(inner), post_observations
         self.inner_lr, self.second_order = inner_lr, second_order
@@ -65,6 +70,7 @@ class AdaptedOutputs:
 
     def __call__(self, theta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         params = dict(zip(self.names, unflatten(theta, self.like), strict=True))
+        log_step_sizes = params.pop(self.step_size_name) if self.step_size_name is not None else None
         n_tasks = self.post_observations.shape[0]
         batched, _ = adaptation.adapt_parameters(
             self.policy,
@@ -73,6 +79,7 @@ class AdaptedOutputs:
             self.inner_lr,
             self.second_order,
             self.adapted_names,
+            log_step_sizes,
         )
         outputs = adaptation.actor_outputs(self.policy, batched, self.post_observations)
         log_std = batched["log_std"] if self.gaussian else th.zeros(n_tasks, 0, device=theta.device)
@@ -89,7 +96,8 @@ class TangentMap:
 
     The recording takes ``theta``, ``v`` and the data tensors as inputs, so it serves every meta-iteration whose
     data have the same shapes; it is kept per policy (a weak reference) and per structure of the problem (the
-    parameter and data shapes and dtypes, the inner learning rate, first or second order, the adapted names).
+    parameter and data shapes and dtypes, the inner learning rate, first or second order, the adapted names, the
+    actor's module structure).
     Only plain MLP policies are recorded (:func:`sb3_maml.adaptation.is_plain_mlp`): any other module could
     hold state the recording would freeze. The others, and problems under :data:`TRACE_MIN_SAMPLES`, use
     ``torch.func.jvp`` directly.
@@ -117,6 +125,8 @@ class TangentMap:
             tuple(sorted(a.adapted_names)),
             a.inner_lr,
             a.second_order,
+            a.step_size_name,
+            adaptation.actor_structure(a.policy),
             tuple((tuple(t.shape), t.dtype, t.device) for t in tensors),
         )
 
@@ -136,7 +146,15 @@ class TangentMap:
         post, rest = data[0], data[1:]
         inner = [adaptation.InnerData(*rest[i : i + 3]) for i in range(0, len(rest), 3)]
         same = AdaptedOutputs(
-            a.policy, a.names, a.like, sorted(a.adapted_names), inner, post, a.inner_lr, a.second_order
+            a.policy,
+            a.names,
+            a.like,
+            sorted(a.adapted_names),
+            inner,
+            post,
+            a.inner_lr,
+            a.second_order,
+            a.step_size_name,
         )
         return jvp(same, (theta,), (vector,))[1]
 

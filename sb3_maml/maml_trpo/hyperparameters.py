@@ -26,7 +26,6 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
     positive_ints = (
         "meta_batch_size",
         "episodes_per_task",
-        "num_inner_steps",
         "cg_max_steps",
         "line_search_max_iter",
         "batch_size",
@@ -35,6 +34,12 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
         check_int(name, args[name])
     check_int("n_steps", args["n_steps"], none="from the env's episode limit")
     check_int("n_critic_updates", args["n_critic_updates"], minimum=0)
+    check_int("num_inner_steps", args["num_inner_steps"], minimum=0)
+    if args["learn_inner_lr"] and args["num_inner_steps"] == 0:
+        raise ValueError(
+            "learn_inner_lr=True needs num_inner_steps >= 1: with 0 inner steps (the multi-task control) "
+            "there is no step size to learn"
+        )
     for name in ("inner_lr", "target_kl"):
         if not (isinstance(args[name], (int, float)) and np.isfinite(args[name]) and args[name] > 0):
             raise ValueError(f"{name} must be a finite number > 0, got {args[name]!r}")

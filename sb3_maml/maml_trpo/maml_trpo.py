@@ -16,6 +16,7 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -49,8 +50,16 @@ class MAMLTRPO(OnPolicyAlgorithm):
         the env's ``max_episode_steps``.
     :param n_steps: steps per task and phase. Episodes that end early are followed by new ones, so a task
         gets more episodes than ``episodes_per_task`` then; the steps per phase stay fixed.
-    :param inner_lr: the inner step size ``alpha``.
-    :param num_inner_steps: inner policy-gradient steps per task.
+    :param inner_lr: the inner step size ``alpha`` (with ``learn_inner_lr``: every learned step size's start).
+    :param num_inner_steps: inner policy-gradient steps per task; 0 trains the multi-task control (multi-task TRPO:
+        the same policy, baseline and outer step on the tasks' data, with no inner step), which can still be
+        evaluated after inner steps of size ``inner_lr``.
+    :param learn_inner_lr: meta-learn the inner step sizes with the initialisation (Meta-SGD, Li et al. 2017): one
+        positive step size per adapted parameter tensor and inner step (per-layer per-step rates, Antoniou et al.
+        2019), starting at ``inner_lr`` and stepped by the outer TRPO update through the adaptation
+        (:attr:`inner_step_sizes`). Per tensor, not per parameter: a dozen meta-parameters instead of doubling the
+        policy's (the outer step's conjugate gradient has 10 iterations and its Fisher is estimated from noisy
+        returns), as MAML++ found per-layer rates enough.
     :param first_order: first-order MAML (the inner gradient is held constant in the outer step).
     :param adapt_log_std: whether the inner step adapts the Gaussian policy's ``log_std``.
     :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
@@ -94,6 +103,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         n_steps: int | None = None,
         inner_lr: float = 0.1,
         num_inner_steps: int = 1,
+        learn_inner_lr: bool = False,
         first_order: bool = False,
         adapt_log_std: bool = True,
         target_kl: float = 0.01,
@@ -146,6 +156,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.episodes_per_task = episodes_per_task
         self.inner_lr = inner_lr
         self.num_inner_steps = num_inner_steps
+        self.learn_inner_lr = learn_inner_lr
         self.first_order = first_order
         self.adapt_log_std = adapt_log_std
         self.target_kl = target_kl
@@ -180,6 +191,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
         adaptation.check_policy(self.policy)
         self._actor_names = adaptation.actor_parameter_names(self.policy)
         self._adapted_names = [n for n in self._actor_names if self.adapt_log_std or n != "log_std"]
+        self.log_inner_lr: th.Tensor | None = None
+        if self.learn_inner_lr:  # a loaded model's values replace these (SB3's saved pytorch variables)
+            self.log_inner_lr = adaptation.initial_log_step_sizes(
+                self.inner_lr, self.num_inner_steps, len(self._adapted_names)
+            ).to(self.device)
         if getattr(self, "_task_stream", None) is None:  # a loaded model keeps its stream
             self._task_stream = TaskStream(self.seed)
         self._sampler: Sampler | None = None  # built on first use: worker processes start then
@@ -204,6 +220,45 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self._sampler.close()
         self._sampler = None
         self._task_stream.forget_source()
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        return state_dicts, [*variables, "log_inner_lr"] if self.log_inner_lr is not None else variables
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """SB3's ``set_parameters``; from a saved file it also restores learned inner step sizes (SB3 restores only
+        the state dicts there, and the step sizes are a saved PyTorch variable, as SAC's ``log_ent_coef``).
+
+        :raises ValueError: if the file's step sizes have another shape (other inner steps or adapted tensors)."""
+        super().set_parameters(load_path_or_dict, exact_match, device)  # type: ignore[arg-type]
+        if self.log_inner_lr is None or isinstance(load_path_or_dict, dict):
+            return
+        if isinstance(load_path_or_dict, io.BufferedIOBase):
+            load_path_or_dict.seek(0)
+        _, _, variables = load_from_zip_file(load_path_or_dict, device=device, load_data=False)
+        saved = (variables or {}).get("log_inner_lr")
+        if saved is None:
+            return
+        if saved.shape != self.log_inner_lr.shape:
+            raise ValueError(
+                f"the file's learned step sizes have shape {tuple(saved.shape)} (inner steps, adapted tensors); this "
+                f"model's have {tuple(self.log_inner_lr.shape)}"
+            )
+        self.log_inner_lr.data = saved.data.to(self.log_inner_lr.device)
+
+    @property
+    def inner_step_sizes(self) -> list[dict[str, float]]:
+        """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
+        ``learn_inner_lr``); evaluations with more steps than were trained use the last step's."""
+        if self.log_inner_lr is None:
+            return [dict.fromkeys(self._adapted_names, self.inner_lr) for _ in range(self.num_inner_steps)]
+        sizes = self.log_inner_lr.detach().exp().cpu().tolist()
+        return [dict(zip(self._adapted_names, row, strict=True)) for row in sizes]
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler", "_phases", "_progress_bar"]
@@ -263,7 +318,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
                 callback.on_rollout_end()
             self._phases.append(self._phase_batch(rollouts))
             if phase < self.num_inner_steps:
-                params = self._finite_or_previous(self._inner_step(params, self._phases[-1]), params)
+                params = self._finite_or_previous(self._inner_step(params, self._phases[-1], phase), params)
         for key, value in meta_statistics(self._phases[0], self._phases[-1]).items():
             self.logger.record(key, value)
         self.logger.record("time/sample_s", time.perf_counter() - start)
@@ -286,19 +341,26 @@ class MAMLTRPO(OnPolicyAlgorithm):
             rollouts, self.policy, self.baseline, self.gamma, self.gae_lambda, self.normalize_advantage
         )
 
-    def _inner_step(self, params: Params, phase: PhaseBatch, second_order: bool = False) -> Params:
-        """One inner step per task on ``phase``: :func:`~sb3_maml.adaptation.adapt_parameters`, as in the outer step."""
+    def _inner_step(self, params: Params, phase: PhaseBatch, step: int = 0) -> Params:
+        """Inner step number ``step`` (from 0) per task on ``phase``: :func:`~sb3_maml.adaptation.adapt_parameters`,
+        as in the outer step."""
+        log_sizes = None if self.log_inner_lr is None else self.log_inner_lr.detach()
+        assert log_sizes is None or adaptation.stepped_names(params, self._adapted_names) == self._adapted_names, (
+            "the parameters must come in the policy's order: the learned step sizes' columns follow it"
+        )
         return adaptation.adapt_parameters(
-            self.policy, params, [phase], self.inner_lr, second_order, self._adapted_names
+            self.policy, params, [phase], self.inner_lr, False, self._adapted_names, log_sizes, step
         )[0]
 
-    def adapt(self, rollouts: Rollouts, params: Params | None = None) -> Params:
+    def adapt(self, rollouts: Rollouts, params: Params | None = None, step: int = 0) -> Params:
         """One inner step per task on ``rollouts`` (collected with ``params``, default: the current policy).
 
+        :param step: which inner step this is (0 for the first): with ``learn_inner_lr``, each step has its own
+            learned sizes (steps past the trained ones use the last step's).
         :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`."""
         if params is None:
             params = self._initial_params(rollouts.n_tasks)
-        return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts)), params)
+        return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts), step), params)
 
     def _initial_params(self, n_tasks: int) -> Params:
         """The policy's current actor parameters, batched over ``n_tasks`` tasks (what each task adapts from)."""
@@ -357,6 +419,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self.logger.record("train/value_loss", value_loss)
         if isinstance(self.policy.action_dist, adaptation.DiagGaussianDistribution):
             self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
+        if self.log_inner_lr is not None:
+            for step, sizes in enumerate(self.inner_step_sizes):
+                for name, size in sizes.items():
+                    self.logger.record(f"train/inner_lr/{step}/{name}", size, exclude="stdout")
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("time/optimize_s", time.perf_counter() - start)
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
@@ -375,6 +441,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
             cg_damping=self.cg_damping,
             shrink=self.line_search_shrinking_factor,
             max_candidates=self.line_search_max_iter,
+            log_step_sizes=self.log_inner_lr,
+        )
+        self._skipped(
+            result.left_out,
+            f"{result.left_out} task(s) left out of the outer step: their recomputed adaptation is not finite",
         )
         self._skipped(
             int(bool(result.skipped)), f"MAML-TRPO skipped an outer step, parameters unchanged: {result.skipped}"
@@ -436,6 +507,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self._progress_bar = MetaProgressBarCallback()
             callback = with_progress_bar(callback, self._progress_bar)
         return super()._init_callback(callback, progress_bar=False)
+
+    @property
+    def reported_steps(self) -> int:
+        """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
+        for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
+        <sb3_maml.experiment.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
+        return max(1, self.num_inner_steps)
 
     @property
     def steps_per_iteration(self) -> int:

@@ -7,12 +7,19 @@ at most ``target_kl`` (Finn et al., 2017, section 5.3; Schulman et al., 2015). T
 Fisher system by conjugate gradient on Fisher-vector products through the adaptation
 (:mod:`~sb3_maml.maml_trpo.fisher`); a backtracking line search accepts only an improved surrogate
 within the bound, and the parameters are written only then, so a rejected step leaves them bit-identical.
+
+Learned inner step sizes (``log_step_sizes``) are meta-parameters like the initial ones: they join ``theta``, so the
+search direction, the trust region and the line search cover them too (Li et al., 2017, "Meta-SGD").
+
+A task whose recomputed adaptation is not finite is left out of the step (and counted in
+:attr:`OuterStepResult.left_out`), as collection leaves its adapted parameters out; the others still step.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import torch as th
 from sb3_contrib.common.utils import conjugate_gradient_solver
@@ -32,6 +39,11 @@ class OuterStepResult:
     improvement: float  # surrogate gain of the accepted step (0 if none)
     kl: float  # KL of the accepted step (0 if none)
     skipped: str = ""  # why no step was tried (non-finite numbers), if so
+    left_out: int = 0  # tasks left out because their recomputed adaptation was not finite
+
+
+STEP_SIZE_NAME = "inner_log_step_sizes"
+"""The name of the learned step sizes' entry in the outer step's parameters (not a parameter of the policy)."""
 
 
 def trpo_outer_step(
@@ -46,26 +58,47 @@ def trpo_outer_step(
     cg_damping: float,
     shrink: float,
     max_candidates: int,
+    log_step_sizes: th.Tensor | None = None,
 ) -> OuterStepResult:
-    """Update ``policy``'s actor parameters in place by one MAML-TRPO step (or leave them as they are).
+    """Update ``policy``'s actor parameters (and ``log_step_sizes``) in place by one MAML-TRPO step (or leave them as
+    they are).
 
     :param phases: the meta-batch: the data of each inner step, then the post-adaptation data.
+    :param log_step_sizes: learned inner step sizes (:func:`~sb3_maml.adaptation.adapt_parameters`), or None for
+        ``inner_lr``.
     """
     own = dict(policy.named_parameters())
-    actor_params = [own[name] for name in actor_names]
+    names, actor_params = list(actor_names), [cast(th.Tensor, own[name]) for name in actor_names]
+    if log_step_sizes is not None:
+        names, actor_params = [*names, STEP_SIZE_NAME], [*actor_params, log_step_sizes]
     theta_old = trust_region.flatten([p.detach() for p in actor_params])
-    post = phases[-1]
-    adapted_outputs = fisher.AdaptedOutputs(
-        policy,
-        actor_names,
-        actor_params,
-        adapted_names,
-        phases[:-1],
-        post.observations,
-        inner_lr,
-        second_order,
-    )
-    linear = fisher.Linearization(adapted_outputs, theta_old)  # one forward, reused by every product
+    inner: list[adaptation.StepData] = list(phases[:-1])
+    post: adaptation.StepData = phases[-1]
+
+    def linearize() -> tuple[fisher.AdaptedOutputs, fisher.Linearization]:
+        adapted_outputs = fisher.AdaptedOutputs(
+            policy,
+            names,
+            actor_params,
+            adapted_names,
+            inner,
+            post.observations,
+            inner_lr,
+            second_order,
+            STEP_SIZE_NAME if log_step_sizes is not None else None,
+        )
+        return adapted_outputs, fisher.Linearization(adapted_outputs, theta_old)  # one forward, reused by every product
+
+    adapted_outputs, linear = linearize()
+    finite = finite_tasks(linear.outputs, linear.log_std)
+    left_out = int((~finite).sum())
+    if left_out == len(finite):
+        return OuterStepResult(False, 0, 0.0, 0.0, "every task's recomputed adaptation is non-finite", left_out)
+    if left_out:
+        keep = finite.nonzero().squeeze(1)
+        inner = [adaptation.InnerData(p.observations[keep], p.actions[keep], p.advantages[keep]) for p in inner]
+        post = adaptation.InnerData(post.observations[keep], post.actions[keep], post.advantages[keep])
+        adapted_outputs, linear = linearize()
 
     def distribution(outputs: th.Tensor, log_std: th.Tensor) -> adaptation.Distribution:
         return adaptation.action_distribution(policy, {"log_std": log_std}, outputs)
@@ -86,12 +119,12 @@ def trpo_outer_step(
     direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=cg_max_steps)
     if not bool(th.isfinite(direction).all()):
         return OuterStepResult(
-            False, 0, 0.0, 0.0, "non-finite search direction (non-finite gradient or Fisher products)"
+            False, 0, 0.0, 0.0, "non-finite search direction (non-finite gradient or Fisher products)", left_out
         )
     try:
         step_size = trust_region.max_step_size(direction, fisher_product(direction), target_kl)
     except FloatingPointError as error:
-        return OuterStepResult(False, 0, 0.0, 0.0, str(error))
+        return OuterStepResult(False, 0, 0.0, 0.0, str(error), left_out)
 
     def evaluate(candidate: th.Tensor) -> tuple[float, float]:
         with th.no_grad():  # the inner step's gradients are torch.func transforms: they still run
@@ -102,8 +135,17 @@ def trpo_outer_step(
         evaluate, theta_old, step_size * direction, surrogate.item(), target_kl, shrink, max_candidates
     )
     if not result.accepted:
-        return OuterStepResult(False, result.steps, 0.0, 0.0)
+        return OuterStepResult(False, result.steps, 0.0, 0.0, left_out=left_out)
     with th.no_grad():
         for param, value in zip(actor_params, trust_region.unflatten(result.params, actor_params), strict=True):
             param.copy_(value)
-    return OuterStepResult(True, result.steps, result.surrogate - surrogate.item(), result.kl)
+    return OuterStepResult(True, result.steps, result.surrogate - surrogate.item(), result.kl, left_out=left_out)
+
+
+def finite_tasks(outputs: th.Tensor, log_std: th.Tensor) -> th.Tensor:
+    """Per task (T,), whether its adapted outputs (T, N, A) and ``log_std`` (T, A) are all finite.
+
+    >>> finite_tasks(th.tensor([[[0.0]], [[float("nan")]]]), th.zeros(2, 1)).tolist()
+    [True, False]
+    """
+    return th.isfinite(outputs).flatten(1).all(dim=1) & th.isfinite(log_std).flatten(1).all(dim=1)

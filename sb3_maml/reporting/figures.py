@@ -1,4 +1,5 @@
-"""The figures of a run, drawn from its logs, and a study's figures over seeds (matplotlib, PNG).
+"""The figures of a run, drawn from its logs, and a study's figures over seeds (matplotlib, PNG; a study's
+figures are put together in :mod:`sb3_maml.reporting.study_figures`).
 
 Which of these a run directory gets, and from what data, is listed once, in
 :data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`.
@@ -210,11 +211,14 @@ def _draw_band(ax: Any, x: np.ndarray, band: Band, colour: str, label: str, line
         ax.fill_between(x, band.low, band.high, color=colour, alpha=0.2, linewidth=0)
 
 
-def study_learning_curves(panels: Mapping[str, Mapping[str, tuple[np.ndarray, Band]]], runs: int, path: Path) -> Path:
-    """A study's learning curves: one panel per split, each curve a mean over seeds with its 95% band.
+def study_learning_curves(
+    panels: Mapping[str, Mapping[str, tuple[np.ndarray, Band]]], runs: int, path: Path, band_label: str
+) -> Path:
+    """A study's learning curves: one panel per split, each curve a mean over seeds with its band.
 
     :param panels: panel title -> curve label -> (iterations, band); the first curve of a panel is drawn
         dashed (before adaptation), the others solid.
+    :param band_label: what the bands are, for the title (e.g. "95% t-interval over the 3 seeds' means").
     """
     plt = _pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
@@ -229,16 +233,20 @@ def study_learning_curves(panels: Mapping[str, Mapping[str, tuple[np.ndarray, Ba
         ax.xaxis.set_major_locator(_integer_ticks())
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-    fig.suptitle(f"Success during meta-training: mean over {runs} seed(s), 95% stratified-bootstrap band")
+    fig.suptitle(f"Success during meta-training: mean over {runs} seed(s); band: {band_label}")
     return _save(fig, path)
 
 
 def study_family_success(
-    panels: Mapping[str, tuple[Sequence[str], Mapping[str, Band], Sequence[float]]], runs: int, path: Path
+    panels: Mapping[str, tuple[Sequence[str], Mapping[str, Band], Sequence[float]]],
+    runs: int,
+    path: Path,
+    bar_label: str,
 ) -> Path:
-    """A study's final success per family: bars of the mean over seeds with 95% intervals, the paper's beside.
+    """A study's final success per family: bars of the mean over seeds with their brackets, the paper's beside.
 
     :param panels: panel title -> (families, series label -> band over the families, the paper's values).
+    :param bar_label: what the error bars are, for the title (e.g. "range over 3 seeds").
     """
     plt = _pyplot()
     widest = max(len(families) for families, _, _ in panels.values())
@@ -268,7 +276,7 @@ def study_family_success(
         ax.set_title(title)
         ax.legend(fontsize=7)
         ax.grid(axis="y", alpha=0.3)
-    fig.suptitle(f"Final success per family: mean over {runs} seed(s), 95% stratified-bootstrap intervals")
+    fig.suptitle(f"Final success per family: mean over {runs} seed(s); error bars: {bar_label}")
     return _save(fig, path)
 
 

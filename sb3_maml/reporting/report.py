@@ -14,6 +14,7 @@ Every file is optional: :func:`make_report` draws what the files present allow, 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import itertools
 import json
 import logging
@@ -27,6 +28,7 @@ import numpy as np
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
+from sb3_maml.provenance import provenance
 from sb3_maml.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
 
 logger = logging.getLogger(__name__)
@@ -35,6 +37,12 @@ FIGURES = tuple(figure.file for figure in RUN_FIGURES)
 """The files of :data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`, in the order they are drawn."""
 TRAIN_SMOOTHING = 10
 """Without a final evaluation, training success is the mean of the last this-many iterations' logs."""
+EXPLORATION = {"action_std": 1.0, "mean_action_success": 100.0}
+"""What an evaluation result may record beside its sampled success, each (n_tasks, K + 1) like ``success`` and per
+family in its ``by_family`` entries, with the scale it is reported in: ``action_std``, the mean action standard
+deviation of the policy column k acted with, and ``mean_action_success``, the success of column k's policy acting
+with its mean action on the same resets (percent). Together they tell adapting to the task from exploring less.
+Results written before they existed have neither: reports say "not recorded"."""
 
 
 def paper_results() -> dict[str, Any]:
@@ -77,9 +85,23 @@ class RunLogs:
         data = self.final.get(split, {}).get(who)
         return AdaptationResult.from_dict(data) if data else None
 
+    def recorded(self, split: str, who: str, key: str) -> np.ndarray | None:
+        """The final evaluation's (n_tasks, K + 1) array ``key`` (one of :data:`EXPLORATION`), ``None`` if it
+        was not recorded."""
+        values = (self.final.get(split, {}).get(who) or {}).get(key)
+        return None if values is None else np.asarray(values, dtype=np.float64)
+
+    def recorded_by_family(self, split: str, who: str, key: str) -> dict[str, list[float]] | None:
+        """Per family, the final evaluation's ``key`` (one of :data:`EXPLORATION`) after 0..K steps, as its
+        ``by_family`` entries hold it; ``None`` if a family lacks it."""
+        table = (self.final.get(split, {}).get(who) or {}).get("by_family") or {}
+        if not table or any(values.get(key) is None for values in table.values()):
+            return None
+        return {family: [float(v) for v in values[key]] for family, values in table.items()}
+
     @property
     def inner_steps(self) -> int:
-        return int(self.config.get("config", {}).get("num_inner_steps", 1))
+        return max(1, int(self.config.get("config", {}).get("num_inner_steps", 1)))  # 0: the multi-task control
 
 
 def _percent_by_family(result: AdaptationResult, column: int) -> dict[str, float]:
@@ -165,15 +187,21 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
 def make_report(directory: str | Path) -> dict[str, Any]:
     """Draw the figures and write ``results.json`` and ``results.md`` in ``directory``; return the results.
 
-    A figure whose data the directory does not hold is skipped, and ``results.md`` says what it needs."""
+    A figure whose data the directory does not hold is skipped, and ``results.md`` says what it needs; without
+    matplotlib (the ``plot`` extra, not in the core install) every figure is skipped and the tables are written."""
     directory = Path(directory)
     logs = RunLogs.read(directory)
     paper = paper_results()
     ours = final_success(logs)
     inputs = ReportInputs(logs, ours, paper)
     made, missing = [], []
+    plotting = importlib.util.find_spec("matplotlib") is not None
+    if not plotting:
+        logger.warning("no figures: matplotlib is not installed (pip install 'ml10-maml[plot]'); writing the tables")
     for figure in RUN_FIGURES:
-        if figure.available(inputs):
+        if not plotting:
+            missing.append(f"{figure.file} (needs matplotlib: pip install 'ml10-maml[plot]')")
+        elif figure.available(inputs):
             made.append(figure.draw(inputs, directory / figure.file).name)
         else:
             missing.append(f"{figure.file} (needs {figure.needs})")
@@ -182,6 +210,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
     last = logs.progress[-1] if logs.progress else {}
     results = {
         "evaluation": evaluation_protocol(logs, baseline_test),
+        "exploration": exploration(logs),
         "paper": paper,
         "ours": ours,
         "adaptation_steps": {
@@ -189,6 +218,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         },
         "config": logs.config.get("config", {}),
         "seed": logs.config.get("seed"),
+        **provenance(),  # of the code writing this file; config.json has the run's start's and resumes'
         "iterations": int(float(last["time/iterations"])) if last.get("time/iterations") else 0,
         "env_steps": int(float(last["time/total_timesteps"])) if last.get("time/total_timesteps") else 0,
         "training_wall_clock_s": training_wall_clock(logs.progress),
@@ -198,6 +228,59 @@ def make_report(directory: str | Path) -> dict[str, Any]:
     write_json_atomic(directory / "results.json", results)
     (directory / "results.md").write_text(results_markdown(results))
     return results
+
+
+def exploration(logs: RunLogs) -> dict[str, Any]:
+    """Per split and evaluated policy, after 0..K steps: the sampled success beside the mean-action success and
+    the mean action standard deviation (:data:`EXPLORATION`), each a mean over tasks; ``None`` where the final
+    evaluation did not record it."""
+    out: dict[str, Any] = {}
+    for split in ("train", "test"):
+        for who in ("maml", "baseline"):
+            result = logs.result(split, who)
+            if result is None:
+                continue
+            columns = range(result.success.shape[1])
+            entry: dict[str, list[float] | None] = {
+                "success_percent": [100 * result.column_mean(result.success, k) for k in columns]
+            }
+            for key, scale in EXPLORATION.items():
+                values = logs.recorded(split, who, key)
+                name = "action_std" if key == "action_std" else f"{key}_percent"
+                entry[name] = None if values is None else [scale * result.column_mean(values, k) for k in columns]
+            out.setdefault(split, {})[who] = entry
+    return out
+
+
+def exploration_markdown(exploration: dict[str, Any]) -> list[str]:
+    """``results.md``'s section on exploration: sampled success, mean-action success and action std after k steps."""
+    lines = [
+        "## Exploration: sampled success, mean-action success and action std after k steps",
+        "",
+        "The inner step also moves `log_std`, and a step that only narrows the Gaussian raises sampled success "
+        "without identifying the task. Mean-action success: the policy after k steps acting with its mean action on "
+        "the same resets; action std: the mean standard deviation of that policy's actions.",
+        "",
+    ]
+    rows = [(split, who, entry) for split, by_who in exploration.items() for who, entry in by_who.items()]
+    if not any(entry[name] is not None for *_, entry in rows for name in ("action_std", "mean_action_success_percent")):
+        return [
+            *lines,
+            "Not recorded: this run's final_evaluation.json predates `action_std` and `mean_action_success`.",
+        ]
+    lines += [
+        "| split | who | k | sampled success | mean-action success | action std |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for split, who, entry in rows:
+        mean_action, std = entry["mean_action_success_percent"], entry["action_std"]
+        for k, success in enumerate(entry["success_percent"]):
+            lines.append(
+                f"| {split} | {who} | {k} | {_fmt(success)} | "
+                f"{'not recorded' if mean_action is None else _fmt(mean_action[k])} | "
+                f"{'not recorded' if std is None else f'{std[k]:.3f}'} |"
+            )
+    return lines
 
 
 def training_wall_clock(progress: list[dict[str, str]]) -> float | None:
@@ -309,6 +392,8 @@ def results_markdown(results: dict[str, Any]) -> str:
                     for k, (r, s) in enumerate(zip(values["returns"], values["success"], strict=True))
                 ]
                 lines.append(f"| {family} | {who} | " + " | ".join(cells) + " |")
+    if results.get("exploration"):
+        lines += ["", *exploration_markdown(results["exploration"])]
     protocol = results["evaluation"]
     lines += ["", "## Evaluation protocol", ""]
     if protocol["deterministic"]:

@@ -1,14 +1,16 @@
-"""The aggregate of a study over seeds: ``study.json``, ``study.md`` and two figures.
+"""The aggregate of a study over seeds: ``study.json``, ``study.md`` and its figures.
 
 A study directory holds one run directory per seed, ``seed-<k>/`` (written by ``ml10-maml study``); any run
 directories written by ``ml10-maml reproduce`` can be aggregated too. A run counts once it has its
 ``final_evaluation.json`` (training and the final evaluation are over); others are listed as skipped.
 
-Every success number is a family's mean success over that family's evaluation tasks, per seed; the
-IQM and mean are over seeds x families and each family's mean is over seeds, all with 95%
-stratified-bootstrap intervals (:mod:`sb3_maml.reporting.statistics`). The adaptation gain after k steps
-is the same seed's success after k steps minus before any step (k = 0), formed per seed and family before
-the bootstrap.
+Every success number is a family's mean success over that family's evaluation tasks, per seed. The seed is
+what was randomised (one seed is one model, scored on every family), so every interval is over seeds
+(:mod:`sb3_maml.reporting.statistics`): the mean over seeds x families with a t-interval on the seeds' means,
+the IQM with a seed-level bootstrap, each family's mean with the range over seeds (fewer than 5 seeds) or a
+t-interval. The adaptation gain after k steps is the same seed's success after k steps minus before any step
+(k = 0), formed per seed and family before any interval. :mod:`~sb3_maml.reporting.study_markdown` writes the
+tables and :mod:`~sb3_maml.reporting.study_figures` draws the figures.
 """
 
 from __future__ import annotations
@@ -23,23 +25,25 @@ from typing import Any
 import numpy as np
 
 from sb3_maml.checkpoints import write_json_atomic
-from sb3_maml.reporting import figures
-from sb3_maml.reporting.report import TRAIN_SMOOTHING, RunLogs, paper_results
+from sb3_maml.reporting.report import EXPLORATION, TRAIN_SMOOTHING, RunLogs, paper_results
 from sb3_maml.reporting.statistics import (
     CONFIDENCE,
     DEFAULT_REPS,
     DEFAULT_SEED,
     gains,
+    interval_names,
+    is_exact,
     mean_curve,
     summarise_steps,
 )
+from sb3_maml.reporting.study_figures import STUDY_FIGURES, draw_figures
+from sb3_maml.reporting.study_markdown import SPLITS, WHO, study_markdown
+
+__all__ = ["STUDY_FIGURES", "aggregate", "find_runs", "is_finished", "seed_directory", "study_markdown"]
 
 logger = logging.getLogger(__name__)
 
-STUDY_FIGURES = ("study_learning_curves.png", "study_family_success.png")
 SEED_DIRECTORY = re.compile(r"seed-(\d+)")
-SPLITS = {"train": "training tasks", "test": "held-out tasks"}
-WHO = {"maml": "MAML-TRPO", "baseline": "untrained baseline"}
 
 
 def seed_directory(study: Path, seed: int) -> Path:
@@ -114,7 +118,11 @@ def check_one_configuration(runs: Sequence[RunLogs]) -> None:
 
 def score_matrices(runs: Sequence[RunLogs], split: str, who: str) -> dict[str, Any] | None:
     """Success (percent) and return of each run on each family after 0..K steps, (runs, families, K + 1);
-    ``None`` if a run has no such result."""
+    ``None`` if a run has no such result.
+
+    Where every run recorded them (:data:`~sb3_maml.reporting.report.EXPLORATION`), also the mean action
+    standard deviation (``action_std``) and the success acting with the mean action (``mean_action_success``,
+    percent), alike; ``not_recorded`` names those some run lacks."""
     results = [run.result(split, who) for run in runs]
     if any(result is None for result in results):
         return None
@@ -129,35 +137,53 @@ def score_matrices(runs: Sequence[RunLogs], split: str, who: str) -> dict[str, A
     success = np.array([[table[f]["success"][:steps] for f in families] for table in by_family])
     returns = np.array([[table[f]["returns"][:steps] for f in families] for table in by_family])
     tasks = min(int(table[f]["n_tasks"][0]) for table in by_family for f in families)
-    return {"families": families, "success": 100 * success, "returns": returns, "tasks_per_family": tasks}
+    out: dict[str, Any] = {"families": families, "success": 100 * success, "returns": returns}
+    not_recorded = []
+    for key, scale in EXPLORATION.items():
+        recorded = [run.recorded_by_family(split, who, key) for run in runs]
+        if any(table is None or sorted(table) != families for table in recorded):
+            not_recorded.append(key)
+            continue
+        out[key] = scale * np.array([[table[f][:steps] for f in families] for table in recorded if table])
+    return {**out, "tasks_per_family": tasks, "not_recorded": not_recorded}
 
 
 def _as_dicts(summary: dict[str, Any]) -> dict[str, Any]:
-    return {
-        "iqm": [e.to_dict() for e in summary["iqm"]],
-        "mean": [e.to_dict() for e in summary["mean"]],
+    return {key: [e.to_dict() for e in summary[key]] for key in ("mean", "mean_bootstrap", "iqm")} | {
         "families": [[e.to_dict() for e in row] for row in summary["families"]],
+        "per_seed": summary["per_seed"],
+        "per_seed_families": summary["per_seed_families"],
     }
 
 
+QUANTITIES = {
+    "success": ("success_percent", "success_gain_points"),
+    "returns": ("return", "return_gain"),
+    "action_std": ("action_std", "action_std_change"),
+    "mean_action_success": ("mean_action_success_percent", "mean_action_success_gain_points"),
+}
+"""Each score matrix of :func:`score_matrices` and the names of its summary and of its gain's in ``study.json``."""
+
+
 def summarise(runs: Sequence[RunLogs], reps: int, seed: int) -> dict[str, Any]:
-    """For each split and each of MAML and the baseline: success, return and their gains after 0..K steps."""
+    """For each split and each of MAML and the baseline: success, return and their gains after 0..K steps (and
+    the action standard deviation and mean-action success where recorded)."""
     out: dict[str, Any] = {}
     for split in SPLITS:
         for who in WHO:
             matrices = score_matrices(runs, split, who)
             if matrices is None:
                 continue
-            success, returns = matrices["success"], matrices["returns"]
-            out.setdefault(split, {})[who] = {
+            summary = out.setdefault(split, {})[who] = {
                 "families": matrices["families"],
                 "tasks_per_family": matrices["tasks_per_family"],
-                "steps": list(range(success.shape[2])),
-                "success_percent": _as_dicts(summarise_steps(success, reps, seed)),
-                "success_gain_points": _as_dicts(summarise_steps(gains(success), reps, seed)),
-                "return": _as_dicts(summarise_steps(returns, reps, seed)),
-                "return_gain": _as_dicts(summarise_steps(gains(returns), reps, seed)),
+                "steps": list(range(matrices["success"].shape[2])),
+                "not_recorded": matrices["not_recorded"],
             }
+            for matrix, (name, gain) in QUANTITIES.items():
+                if matrix in matrices:
+                    summary[name] = _as_dicts(summarise_steps(matrices[matrix], reps, seed))
+                    summary[gain] = _as_dicts(summarise_steps(gains(matrices[matrix]), reps, seed))
     return out
 
 
@@ -173,12 +199,23 @@ def _progress_column(run: RunLogs, key: str, length: int) -> np.ndarray:
     return np.array([float(row[key]) for row in run.progress[:length]])
 
 
-def learning_curves(runs: Sequence[RunLogs], reps: int, seed: int) -> dict[str, Any]:
-    """Success before and after adaptation over meta-training, mean over seeds with intervals.
+def _curves(iterations: list[int], smoothing: int, pre: np.ndarray, post: np.ndarray) -> dict[str, Any]:
+    """Success before and after adaptation and the gap (after minus before, per seed), each (seeds, points):
+    the mean over seeds with its interval at every point, and every seed's own curve."""
+    curves: dict[str, Any] = {"iterations": iterations, "smoothing": smoothing, "per_seed": {}}
+    for name, values in (("pre", pre), ("post", post), ("gap", post - pre)):
+        curves[name] = [e.to_dict() for e in mean_curve(values)]
+        curves["per_seed"][name] = values.tolist()
+    return curves
+
+
+def learning_curves(runs: Sequence[RunLogs]) -> dict[str, Any]:
+    """Success before and after adaptation, and their gap, over meta-training: mean over seeds with intervals.
 
     Held-out: the evaluations during training, at the iterations every run evaluated. Training: the
-    sampled tasks of each iteration (``progress.csv``), a trailing mean over ``TRAIN_SMOOTHING``
-    iterations per seed, up to the shortest run.
+    sampled tasks of each iteration (``progress.csv``'s ``meta/pre_adapt_success`` and
+    ``meta/post_adapt_success``), a trailing mean over ``TRAIN_SMOOTHING`` iterations per seed, up to the
+    shortest run.
     """
     curves: dict[str, Any] = {}
     common = set.intersection(*({h["iteration"] for h in run.history} for run in runs))
@@ -189,66 +226,18 @@ def learning_curves(runs: Sequence[RunLogs], reps: int, seed: int) -> dict[str, 
             at = {h["iteration"]: np.asarray(h["result"]["success"]) for h in run.history}
             pre.append([100 * at[i][:, 0].mean() for i in iterations])
             post.append([100 * at[i][:, -1].mean() for i in iterations])
-        curves["test"] = {"iterations": iterations, "smoothing": 1}
-        for name, values in (("pre", pre), ("post", post)):
-            curves["test"][name] = [e.to_dict() for e in mean_curve(np.array(values), reps, seed)]
+        curves["test"] = _curves(iterations, 1, np.array(pre), np.array(post))
     length = min(len(run.progress) for run in runs)
     keys = ("meta/pre_adapt_success", "meta/post_adapt_success")
     if length and all(key in run.progress[0] for run in runs for key in keys):
         # Row r of progress.csv was collected after r - 1 outer steps.
-        curves["train"] = {
-            "iterations": [int(float(row["time/iterations"])) - 1 for row in runs[0].progress[:length]],
-            "smoothing": TRAIN_SMOOTHING,
-        }
-        for name, key in zip(("pre", "post"), keys, strict=True):
-            smoothed = [trailing_mean(100 * _progress_column(run, key, length), TRAIN_SMOOTHING) for run in runs]
-            curves["train"][name] = [e.to_dict() for e in mean_curve(np.array(smoothed), reps, seed)]
+        iterations = [int(float(row["time/iterations"])) - 1 for row in runs[0].progress[:length]]
+        before, after = (
+            np.array([trailing_mean(100 * _progress_column(run, key, length), TRAIN_SMOOTHING) for run in runs])
+            for key in keys
+        )
+        curves["train"] = _curves(iterations, TRAIN_SMOOTHING, before, after)
     return curves
-
-
-def _band(estimates: Sequence[dict[str, float | None]]) -> figures.Band:
-    value = np.array([e["value"] for e in estimates], dtype=np.float64)
-    if any(e["low"] is None for e in estimates):
-        return figures.Band(value, None, None)
-    low = np.array([e["low"] for e in estimates], dtype=np.float64)
-    high = np.array([e["high"] for e in estimates], dtype=np.float64)
-    return figures.Band(value, low, high)
-
-
-def draw_figures(study: dict[str, Any], out: Path) -> list[str]:
-    """The study's figures (:data:`STUDY_FIGURES`) from its summary; returns the names drawn."""
-    made = []
-    titles = {
-        "test": "held-out tasks (evaluations during training)",
-        "train": "training tasks (sampled each iteration)",
-    }
-    panels = {
-        titles[split]: {
-            "before adaptation": (np.array(c["iterations"]), _band(c["pre"])),
-            f"after {study['inner_steps']} step(s)": (np.array(c["iterations"]), _band(c["post"])),
-        }
-        for split, c in study["curves"].items()
-    }
-    if panels:
-        made.append(figures.study_learning_curves(panels, len(study["runs"]), out / STUDY_FIGURES[0]).name)
-    bars = {}
-    paper = study["paper"]
-    for split, by_who in study["splits"].items():
-        maml = by_who["maml"]
-        k = min(study["inner_steps"], maml["steps"][-1])
-        families = maml["families"]
-        series = {
-            "MAML-TRPO, before adaptation": _band([row[0] for row in maml["success_percent"]["families"]]),
-            f"MAML-TRPO, after {k} step(s)": _band([row[k] for row in maml["success_percent"]["families"]]),
-        }
-        if "baseline" in by_who:
-            rows = by_who["baseline"]["success_percent"]["families"]
-            series[f"untrained baseline, after {k} step(s)"] = _band([row[k] for row in rows])
-        reference = paper.get(f"{split}_families_percent", {})
-        bars[SPLITS[split]] = (families, series, [reference.get(f, np.nan) for f in families])
-    if bars:
-        made.append(figures.study_family_success(bars, len(study["runs"]), out / STUDY_FIGURES[1]).name)
-    return made
 
 
 def aggregate(
@@ -256,13 +245,15 @@ def aggregate(
 ) -> dict[str, Any]:
     """Aggregate the finished runs in ``directories`` into ``out/study.json``, ``out/study.md`` and the figures.
 
-    :param reps: bootstrap replications.
+    :param reps: bootstrap replicates of the IQM's interval (when there are more distinct resamples of the
+        seeds; fewer seeds are resampled exactly).
     :param seed: seed of the bootstrap (the intervals are reproducible for it).
     """
     runs, skipped = find_runs(directories)
     out.mkdir(parents=True, exist_ok=True)
     logger.info("aggregating %d finished run(s) (%d skipped) into %s", len(runs), len(skipped), out)
     config = runs[0].config.get("config", {})
+    exact = is_exact(len(runs), reps)
     study: dict[str, Any] = {
         "runs": [
             {
@@ -275,131 +266,22 @@ def aggregate(
         "skipped": skipped,
         "config": config,
         "inner_steps": runs[0].inner_steps,
+        "intervals": interval_names(len(runs), reps),
         "bootstrap": {
-            "method": "stratified percentile bootstrap over seeds within each family (rliable 1.2)",
+            "method": "seed-level percentile bootstrap: whole seeds resampled with replacement, one draw per "
+            "replicate shared by every family, step and quantity (the IQM's interval and mean_bootstrap)",
             "confidence": CONFIDENCE,
+            "resamples": len(runs) ** len(runs) if exact else reps,
+            "exact": exact,
             "reps": reps,
             "seed": seed,
-            "unit": "one seed's mean success (or return) on one family",
+            "unit": "one seed: its mean success (or return) on every family, at every step",
         },
         "splits": summarise(runs, reps, seed),
-        "curves": learning_curves(runs, reps, seed),
+        "curves": learning_curves(runs),
         "paper": paper_results(),
     }
     study["figures"] = draw_figures(study, out)
     write_json_atomic(out / "study.json", study)
     (out / "study.md").write_text(study_markdown(study))
     return study
-
-
-def _cell(estimate: dict[str, float | None], signed: bool = False) -> str:
-    value = f"{estimate['value']:+.1f}" if signed else f"{estimate['value']:.1f}"
-    if estimate["low"] is None or estimate["high"] is None:
-        return value
-    return f"{value} [{estimate['low']:.1f}, {estimate['high']:.1f}]"
-
-
-def study_markdown(study: dict[str, Any]) -> str:
-    """``study.md``: the aggregate over seeds, gains beside every success number, the paper's numbers beside."""
-    paper = study["paper"]
-    seeds = ", ".join(str(run["seed"]) for run in study["runs"])
-    iterations = sorted({run["iterations"] for run in study["runs"]})
-    boot = study["bootstrap"]
-    lines = [
-        f"# MAML-TRPO on Meta-World ML10: {len(study['runs'])} seed(s)",
-        "",
-        f"Seeds {seeds}; {', '.join(map(str, iterations))} meta-iterations each. "
-        f"Brackets: {100 * boot['confidence']:.0f}% {boot['method']}, {boot['reps']} replications, bootstrap seed "
-        f"{boot['seed']}; one unit is {boot['unit']}. IQM: the mean of the middle 50% of the seed x family scores. "
-        "Gain: success after k steps minus before any step (k=0), per seed, in percentage points.",
-        "",
-    ]
-    if len(study["runs"]) < 2:
-        lines += ["One seed: no intervals.", ""]
-    elif len(study["runs"]) < 5:
-        lines += [f"With {len(study['runs'])} seeds an interval is a rough guide, not a guarantee.", ""]
-    lines += [
-        "## Success after k adaptation steps (%)",
-        "",
-        "| split | who | k | IQM | gain (IQM) | mean | gain (mean) | paper (k=1) |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
-    for split, by_who in study["splits"].items():
-        for who, summary in by_who.items():
-            s, g = summary["success_percent"], summary["success_gain_points"]
-            for k in summary["steps"]:
-                reference = paper["final_success_percent"][split] if who == "maml" and k == 1 else None
-                lines.append(
-                    f"| {split} | {WHO[who]} | {k} | {_cell(s['iqm'][k])} | {_cell(g['iqm'][k], True)} | "
-                    f"{_cell(s['mean'][k])} | {_cell(g['mean'][k], True)} | {'-' if reference is None else reference} |"
-                )
-    for split, by_who in study["splits"].items():
-        for who, summary in by_who.items():
-            steps = summary["steps"]
-            lines += [
-                "",
-                f"## {SPLITS[split].capitalize()}, {WHO[who]}: success per family (%), mean over seeds, and gain",
-                "",
-                f"{summary['tasks_per_family']} task(s) per family and seed.",
-                "",
-                "| family | k=0 | " + " | ".join(f"k={k} | gain k={k}" for k in steps[1:]) + " | paper (k=1) |",
-                "| --- | --- | " + " | ".join("--- | ---" for _ in steps[1:]) + " | --- |",
-            ]
-            reference = paper.get(f"{split}_families_percent", {}) if who == "maml" else {}
-            for f, family in enumerate(summary["families"]):
-                s = summary["success_percent"]["families"][f]
-                g = summary["success_gain_points"]["families"][f]
-                cells = [f"{_cell(s[k])} | {_cell(g[k], True)}" for k in steps[1:]]
-                value = reference.get(family)
-                lines.append(
-                    f"| {family} | {_cell(s[0])} | " + " | ".join(cells) + f" | {'-' if value is None else value} |"
-                )
-    lines += ["", "## Return after k adaptation steps (mean over seeds x families) and gain", ""]
-    lines += ["| split | who | k | return | gain |", "| --- | --- | --- | --- | --- |"]
-    for split, by_who in study["splits"].items():
-        for who, summary in by_who.items():
-            for k in summary["steps"]:
-                r, g = summary["return"]["mean"][k], summary["return_gain"]["mean"][k]
-                lines.append(f"| {split} | {WHO[who]} | {k} | {_cell(r)} | {_cell(g, True)} |")
-    lines += ["", "## Reading the numbers", ""]
-    lines += _plain_findings(study)
-    lines += ["", "## Notes", ""]
-    lines += [
-        "- The paper's numbers are its final success after 1 step, single numbers without intervals "
-        "(it does not say over how many seeds).",
-        *[f"- {note}" for note in paper.get("other_references", [])],
-        *[f"- {note}" for note in paper["notes"]],
-        "- Success is Metaworld's `success` at any step of an episode, averaged over a task's episodes, then over "
-        "a family's tasks.",
-    ]
-    lines += [f"- Skipped: {s['directory']}: {s['reason']}" for s in study["skipped"]]
-    lines += [f"- Figures: {', '.join(study['figures'])}", "", f"Paper numbers: {paper['source']}.", ""]
-    return "\n".join(lines)
-
-
-def _plain_findings(study: dict[str, Any]) -> list[str]:
-    """Sentences that say what the numbers mean: how much of the success is there before any step."""
-    lines = []
-    for split, by_who in study["splits"].items():
-        maml = by_who["maml"]
-        k = min(study["inner_steps"], maml["steps"][-1])
-        before, after = maml["success_percent"]["mean"][0], maml["success_percent"]["mean"][k]
-        gain = maml["success_gain_points"]["mean"][k]
-        lines.append(
-            f"- {SPLITS[split].capitalize()}: mean success {_cell(before)}% before adaptation and {_cell(after)}% "
-            f"after {k} step(s), a gain of {_cell(gain, True)} points"
-            + (
-                "; the interval includes 0, so these seeds do not show that adaptation helps."
-                if gain["low"] is not None and gain["high"] is not None and gain["low"] <= 0 <= gain["high"]
-                else "."
-            )
-        )
-        families = maml["families"]
-        zero_shot = [(maml["success_percent"]["families"][f][0]["value"], family) for f, family in enumerate(families)]
-        best, family = max(zero_shot)
-        if best >= 50:
-            lines.append(
-                f"  {family} succeeds {best:.0f}% of the time with no step at all: that part of the success is "
-                "zero-shot generalisation, not adaptation."
-            )
-    return lines

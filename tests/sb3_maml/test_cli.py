@@ -15,6 +15,7 @@ from sb3_maml.cli import build_parser, main
 from sb3_maml.cli.options import run_config
 from sb3_maml.experiment import ExperimentConfig
 from sb3_maml.reporting.report import FIGURES
+from tests.fresh_home import new_user_environment
 
 OUTPUTS = (*FIGURES, "results.json", "results.md")
 
@@ -48,6 +49,7 @@ def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:
     assert evaluation["benchmark_seed"] == 0 and evaluation["reward_function_version"] == "v2"
     assert results["config"]["preset"] == "paper" and "Protocol `ours`, episodes of 20 steps" in markdown
     assert (smoke_run / "model.zip").is_file() and list((smoke_run / "checkpoints").glob("*.zip"))
+    assert not (smoke_run / "best_model.zip").exists()  # no model chosen on the held-out split that is reported
     # the smoke configuration renders one family's adaptation video (the paper's renders the 5 held-out ones)
     assert sorted(p.name for p in (smoke_run / "videos").iterdir()) == ["door-close.gif", "door-close.mp4"]
 
@@ -108,6 +110,7 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
         (["train", "--out", "x", "--max-episode-steps", "501"], "<= 500"),
         (["train", "--out", "x", "--meta-batch-size", "two"], "expected an integer"),
         (["train", "--out", "x", "--baseline", "critic"], "invalid choice"),
+        (["train", "--out", "x", "--num-inner-steps", "-1"], "must be >= 0"),
         (["train"], "--out"),
         (["evaluate", "m.zip", "--out", "x", "--deterministic", "--stochastic"], "not allowed with argument"),
     ],
@@ -129,14 +132,29 @@ def test_deterministic_flag_reaches_the_configuration_when_given(command: str) -
     assert config("--stochastic").deterministic_eval is False
 
 
+@pytest.mark.parametrize("command", ["train", "reproduce", "study"])
+def test_the_adaptation_levers_reach_the_configuration_when_given(command: str) -> None:
+    def config(*flags: str) -> ExperimentConfig:
+        return run_config(build_parser().parse_args([command, "--out", "x", *flags]))
+
+    default = config()
+    assert (default.learn_inner_lr, default.adapt_log_std, default.num_inner_steps) == (False, True, 1)
+    levers = config("--learn-inner-lr", "--no-adapt-log-std", "--num-inner-steps", "2")
+    assert (levers.learn_inner_lr, levers.adapt_log_std, levers.num_inner_steps) == (True, False, 2)
+    assert levers.model_kwargs()["learn_inner_lr"] is True and levers.model_kwargs()["adapt_log_std"] is False
+    control = config("--preset", "multitask")
+    assert (control.num_inner_steps, control.baseline, control.reported_steps) == (0, "linear", 1)
+
+
 def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     assert main(["plot", str(tmp_path / "nope")]) == 2
     assert "no run directory" in caplog.text
 
 
 @pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"]])
-def test_help_explains_every_option(command: list[str]) -> None:
-    out = subprocess.run([sys.executable, "-m", "sb3_maml.cli", *command, "--help"], capture_output=True, text=True)
+def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
+    argv = [sys.executable, "-m", "sb3_maml.cli", *command, "--help"]
+    out = subprocess.run(argv, capture_output=True, text=True, env=new_user_environment(tmp_path / "home"))
     assert out.returncode == 0
     assert "usage: ml10-maml" in out.stdout
     for line in out.stdout.splitlines():

@@ -54,7 +54,7 @@ def reference_kl(policy, names, like, inner, post_obs, adapt, second_order, lr):
 
 @pytest.mark.parametrize("second_order", [True, False])
 @pytest.mark.parametrize("space", [gym.spaces.Box(-1, 1, (2,)), gym.spaces.Discrete(4)], ids=["box", "discrete"])
-@pytest.mark.parametrize("n_inner, adapt_log_std", [(1, True), (2, True), (1, False)])
+@pytest.mark.parametrize("n_inner, adapt_log_std", [(0, True), (1, True), (2, True), (1, False)])
 def test_matches_the_double_backward_hessian(
     space: gym.Space, second_order: bool, n_inner: int, adapt_log_std: bool
 ) -> None:
@@ -120,3 +120,39 @@ def test_a_recording_serves_new_data_of_the_same_shapes_and_not_other_shapes() -
     assert th.equal(replayed, fisher.fisher_vector_product(outputs, theta, 0.01, record=False)(th.ones_like(theta)))
     product(inner, post_obs[:, :4])  # fewer post-adaptation samples: a new recording
     assert len(fisher.TangentMap._recordings[policy]) == 2
+
+
+def small_policy(**kwargs: object) -> ActorCriticPolicy:
+    return ActorCriticPolicy(
+        gym.spaces.Box(-1, 1, (3,)),
+        gym.spaces.Box(-1, 1, (2,)),
+        lambda _: 1e-3,
+        net_arch={"pi": [5], "vf": [4]},
+        **kwargs,
+    )
+
+
+def test_a_policy_with_a_stateful_module_is_never_recorded() -> None:
+    """Dropout (or any module holding state or randomness) has no parameters, yet a recording would freeze it."""
+    policy = small_policy()
+    assert adaptation.is_plain_mlp(policy)
+    policy.mlp_extractor.policy_net.append(th.nn.Dropout(0.5))
+    assert not adaptation.is_plain_mlp(policy)
+    normed = small_policy()
+    normed.mlp_extractor.policy_net.append(th.nn.BatchNorm1d(5, affine=False))  # buffers, no parameters
+    assert not adaptation.is_plain_mlp(normed)
+
+
+def test_recordings_are_keyed_on_the_actor_structure() -> None:
+    """Two actors of the same shapes but other activations never share a recorded pass."""
+    th.manual_seed(0)
+    tanh, relu = small_policy(activation_fn=th.nn.Tanh), small_policy(activation_fn=th.nn.ReLU)
+    assert adaptation.actor_structure(tanh) != adaptation.actor_structure(relu)
+    keys = []
+    for policy in (tanh, relu):
+        names = adaptation.actor_parameter_names(policy)
+        like = [dict(policy.named_parameters())[n] for n in names]
+        inner = [adaptation.InnerData(th.zeros(2, 3, 3), th.zeros(2, 3, 2), th.zeros(2, 3))]
+        outputs = fisher.AdaptedOutputs(policy, names, like, names, inner, th.zeros(2, 3, 3), 0.1, True)
+        keys.append(fisher.TangentMap(outputs, record=True)._key(trust_region.flatten([p.detach() for p in like])))
+    assert keys[0] != keys[1]

@@ -66,7 +66,8 @@ def test_paper_defaults() -> None:
     [
         ({"meta_batch_size": 0}, "meta_batch_size"),
         ({"episodes_per_task": 0}, "episodes_per_task"),
-        ({"num_inner_steps": 0}, "num_inner_steps"),
+        ({"num_inner_steps": -1}, "num_inner_steps"),
+        ({"num_inner_steps": 0, "learn_inner_lr": True}, "learn_inner_lr"),
         ({"inner_lr": 0.0}, "inner_lr"),
         ({"inner_lr": -0.1}, "inner_lr"),
         ({"target_kl": 0.0}, "target_kl"),

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from stable_baselines3.common.logger import Logger
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
@@ -92,3 +94,30 @@ def test_an_unstable_ml10_step_returns_the_last_stable_observation(monkeypatch: 
     obs, reward, _, truncated, info = env.step(np.zeros(4, dtype=np.float32))
     np.testing.assert_array_equal(obs, last)
     assert reward == 0.0 and truncated and info["sim_unstable"] == 1.0 and "is_success" in info
+
+
+def test_a_task_whose_recomputed_adaptation_is_not_finite_is_left_out_of_the_outer_step() -> None:
+    """One task's non-finite inner step no longer skips the whole outer step: the step equals one on the others."""
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
+    collected(model)
+    start = state(model)
+    phases = model._phases
+    reference = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
+    reference.policy.load_state_dict(start)
+    reference.set_logger(Logger(None, []))
+    keep = th.tensor([0, 2, 3])
+    reference._phases = [
+        dataclasses.replace(p, **{f: getattr(p, f)[keep] for f in ("observations", "actions", "advantages")})
+        for p in phases
+    ]
+    phases[0].advantages[1, 0] = float("inf")  # task 1's inner gradient, hence its adapted policy, is not finite
+    rng = th.get_rng_state()  # conjugate gradient starts from a random vector: the same one for both
+    with pytest.warns(RuntimeWarning, match="1 task.*left out of the outer step"):
+        model.train()
+    th.set_rng_state(rng)
+    reference.train()
+    assert model.logger.name_to_value["train/line_search_success"] == 1.0
+    assert model.skipped_updates == 1
+    for key, value in model.policy.state_dict().items():
+        if not key.startswith(("value_net", "mlp_extractor.value_net")):
+            assert th.equal(value, reference.policy.state_dict()[key]), key

@@ -66,3 +66,24 @@ def test_report_draws_every_entry_its_data_allows_and_names_what_the_others_need
     assert all((tmp_path / figure.file).stat().st_size > 0 for figure in drawn)
     assert results["missing"] == [f"{f.file} (needs {f.needs})" for f in RUN_FIGURES if f not in drawn]
     assert all(f"Not drawn: {m}" in (tmp_path / "results.md").read_text() for m in results["missing"])
+
+
+def test_without_matplotlib_the_report_writes_its_tables_and_names_the_extra(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The core install has no matplotlib: ``evaluate`` and ``reproduce`` must still write results.json/md."""
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "matplotlib" else find_spec(name, *a)
+    )
+    columns = ["time/iterations", "meta/pre_adapt_success", "meta/post_adapt_success"]
+    with open(tmp_path / "progress.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, columns)
+        writer.writeheader()
+        writer.writerow(dict.fromkeys(columns, 1))
+    results = make_report(tmp_path)
+    assert results["figures"] == [] and (tmp_path / "results.json").is_file()
+    assert all("ml10-maml[plot]" in m for m in results["missing"]) and len(results["missing"]) == len(RUN_FIGURES)
+    assert not list(tmp_path.glob("*.png"))

@@ -18,9 +18,9 @@ from sb3_maml.cli import main
 from sb3_maml.evaluation import AdaptationResult
 from sb3_maml.experiment import CONFIGS, ExperimentConfig
 from sb3_maml.reporting.report import make_report
-from sb3_maml.reporting.statistics import bootstrap, iqm
-from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs
+from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs, summarise
 from sb3_maml.study import STUDY_CONFIG, check_seed_run, plan, seed_state, study_seeds
+from tests.fresh_home import new_user_environment
 
 CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_adaptation_steps=1))
 
@@ -102,7 +102,8 @@ def test_aggregate_matches_iqm_and_means_computed_by_hand_when_three_seeds_are_f
     for name in STUDY_FIGURES:
         assert (fixture_study / name).stat().st_size > 0
     markdown = (fixture_study / "study.md").read_text()
-    assert "| test | MAML-TRPO | 1 | 45.0 [" in markdown and "| 13.2 |" in markdown  # the paper's k=1 number
+    assert "| test | MAML-TRPO | 1 | 48.3 [" in markdown and "| 13.2 |" in markdown  # the mean; the paper's k=1
+    assert "| 50.0 (+15.0), 55.0 (+5.0), 40.0 (+15.0) | 45.0 [" in markdown  # each seed's mean, gain; the IQM
     assert json.loads((fixture_study / "study.json").read_text())["splits"] == study["splits"]
 
 
@@ -126,24 +127,98 @@ def test_every_interval_contains_its_estimate_and_lies_within_the_scores_when_se
 def test_intervals_are_reproducible_for_a_bootstrap_seed_and_leave_numpy_alone_when_run_twice(
     fixture_study: Path,
 ) -> None:
+    runs, _ = find_runs([fixture_study])
     state = np.random.get_state()[1].copy()  # noqa: NPY002
-    first = aggregate([fixture_study], fixture_study, reps=300, seed=3)["splits"]
+    first = summarise(runs, reps=20, seed=3)  # 20 < 27 ordered resamples of 3 seeds: drawn at random
     assert np.array_equal(np.random.get_state()[1], state)  # noqa: NPY002
     np.random.seed(12345)  # noqa: NPY002  # the global state must not matter
-    assert aggregate([fixture_study], fixture_study, reps=300, seed=3)["splits"] == first
-    other = aggregate([fixture_study], fixture_study, reps=300, seed=4)["splits"]
-    assert other["test"]["maml"]["success_percent"]["mean"] != first["test"]["maml"]["success_percent"]["mean"]
+    assert summarise(runs, reps=20, seed=3) == first
+    # With 27 replicates or more, all 27 ordered resamples of 3 seeds are used: the bootstrap seed is moot.
+    assert summarise(runs, reps=27, seed=3) == summarise(runs, reps=27, seed=4)
+    exact = aggregate([fixture_study], fixture_study, reps=27, seed=3)
+    assert exact["bootstrap"]["exact"] and exact["bootstrap"]["resamples"] == 27
 
 
-def test_iqm_trims_a_quarter_from_each_end_when_given_eight_scores() -> None:
-    from rliable.metrics import aggregate_iqm
+def test_study_md_says_which_interval_each_bracket_is_and_draws_the_adaptation_figure_when_three_seeds_finish(
+    fixture_study: Path,
+) -> None:
+    study = aggregate([fixture_study], fixture_study)
+    assert study["intervals"] == {
+        "mean": "95% t-interval over the 3 seeds' means",
+        "iqm": "95% seed-level percentile bootstrap (all 27 ordered resamples of 3 seeds, exact)",
+        "families": "range over 3 seeds",
+    }
+    markdown = (fixture_study / "study.md").read_text()
+    assert "95% t-interval over the 3 seeds' means" in markdown and "seed-level percentile bootstrap" in markdown
+    assert "success per family (%), mean over seeds [range over 3 seeds]" in markdown
+    assert "stratified" not in markdown and "rliable" not in markdown
+    # door-close after one step: seeds 90, 100 and 60: the bracket is their range, not an interval.
+    assert "| door-close | 70.0 [50.0, 90.0] | 83.3 [60.0, 100.0] | +13.3 [10.0, 20.0] |" in markdown
+    # The held-out gain after one step: seeds' means gain 15, 5 and 15 points; t(0.975, 2) * sd / sqrt(3).
+    gain = study["splits"]["test"]["maml"]["success_gain_points"]["mean"][1]
+    half = 4.302652729749462 * np.std([15.0, 5.0, 15.0], ddof=1) / np.sqrt(3)
+    assert (gain["value"], gain["low"], gain["high"]) == pytest.approx((35 / 3, 35 / 3 - half, 35 / 3 + half))
+    curves = study["curves"]["train"]
+    # Seed 2 logged success 0.2, 0.3 before and 0.4, 0.6 after: trailing means 20, 25 and 40, 50 percent.
+    assert curves["per_seed"]["gap"][2] == pytest.approx([20.0, 25.0])
+    assert study["figures"] == list(STUDY_FIGURES) and "study_adaptation.png" in STUDY_FIGURES
+    assert (fixture_study / "study_adaptation.png").stat().st_size > 0
 
-    scores = np.array([[0.0, 1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 100.0]])
-    assert float(iqm(scores)) == pytest.approx((2 + 3 + 4 + 5) / 4)
-    many = np.random.default_rng(0).random((3, 7, 4))
-    assert iqm(many, axis=(0, 1)) == pytest.approx([aggregate_iqm(many[..., k]) for k in range(4)])
-    point, low, high = bootstrap(scores[:1], lambda x: np.array([x.mean()]))
-    assert point[0] == pytest.approx(1.5) and low is None and high is None  # one run: no interval
+
+def test_runs_evaluated_before_action_std_was_recorded_aggregate_and_say_not_recorded(fixture_study: Path) -> None:
+    study = aggregate([fixture_study], fixture_study, reps=100)
+    summary = study["splits"]["test"]["maml"]
+    assert summary["not_recorded"] == ["action_std", "mean_action_success"] and "action_std" not in summary
+    markdown = (fixture_study / "study.md").read_text()
+    assert "Not recorded: these runs' final evaluations predate `action_std` and `mean_action_success`" in markdown
+    assert (fixture_study / "study_adaptation.png").stat().st_size > 0
+    results = make_report(fixture_study / "seed-0")
+    assert results["exploration"]["test"]["maml"]["action_std"] is None
+    assert (
+        "Not recorded: this run's final_evaluation.json predates `action_std`"
+        in (fixture_study / "seed-0" / "results.md").read_text()
+    )
+
+
+def with_exploration(result: dict, action_std: list[list[float]], mean_action: list[list[float]]) -> dict:
+    """An evaluation result as written once it records the action std and the mean-action success (per task,
+    after 0..K steps, and their means per family in ``by_family``)."""
+    names = result["task_names"]
+    for key, values in (("action_std", action_std), ("mean_action_success", mean_action)):
+        result[key] = values
+        for family, entry in result["by_family"].items():
+            rows = np.array([v for v, name in zip(values, names, strict=True) if name == family])
+            entry[key] = rows.mean(axis=0).tolist()
+    return result
+
+
+def test_action_std_and_mean_action_success_are_reported_beside_sampled_success_when_recorded(
+    fixture_study: Path,
+) -> None:
+    for seed in TEST_SUCCESS:
+        path = fixture_study / f"seed-{seed}" / "final_evaluation.json"
+        final = json.loads(path.read_text())
+        for split in ("test", "train"):
+            for who, result in final[split].items():
+                n = len(result["task_names"])
+                # The step narrows the Gaussian from 0.5 to 0.4 - 0.1 * seed; mean actions succeed 10 * seed %.
+                std = [[0.5, 0.4 - 0.1 * seed]] * n
+                final[split][who] = with_exploration(result, std, [[0.0, 0.1 * seed]] * n)
+        path.write_text(json.dumps(final))
+    study = aggregate([fixture_study], fixture_study)
+    summary = study["splits"]["test"]["maml"]
+    assert summary["not_recorded"] == []
+    assert [e["value"] for e in summary["action_std"]["mean"]] == pytest.approx([0.5, 0.3])
+    assert np.allclose(summary["action_std_change"]["per_seed"], [[0.0, -0.1], [0.0, -0.2], [0.0, -0.3]])
+    assert summary["mean_action_success_percent"]["mean"][1]["value"] == pytest.approx(10.0)
+    markdown = (fixture_study / "study.md").read_text()
+    assert "| test | MAML-TRPO | 1 | 48.3 [" in markdown.split("## Exploration")[1]
+    assert "| 0.300 [" in markdown and "| -0.200 [" in markdown  # the std after one step and its change
+    assert (fixture_study / "study_adaptation.png").stat().st_size > 0
+    results = make_report(fixture_study / "seed-1")
+    assert results["exploration"]["test"]["maml"]["action_std"] == pytest.approx([0.5, 0.3])
+    assert results["exploration"]["test"]["maml"]["mean_action_success_percent"] == pytest.approx([0.0, 10.0])
+    assert "| test | maml | 1 | 55.0 | 10.0 | 0.300 |" in (fixture_study / "seed-1" / "results.md").read_text()
 
 
 def test_unfinished_runs_are_skipped_and_listed_when_aggregating(fixture_study: Path) -> None:
@@ -218,7 +293,8 @@ def test_training_gain_per_family_comes_from_the_logs_when_a_run_was_interrupted
 def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixture_study: Path) -> None:
     into = fixture_study.parent / "elsewhere"
     argv = ["-m", "sb3_maml.cli", "study", "--aggregate", str(fixture_study), "--into", str(into)]
-    done = subprocess.run([sys.executable, *argv, "--bootstrap-reps", "100"], capture_output=True, text=True)
+    env = new_user_environment(fixture_study.parent / "home")
+    done = subprocess.run([sys.executable, *argv, "--bootstrap-reps", "100"], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
     assert "Exception ignored" not in done.stderr and "Traceback" not in done.stderr
     assert (into / "study.md").is_file() and not (fixture_study / "study.md").exists()

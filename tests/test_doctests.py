@@ -31,6 +31,9 @@ def test_python_m_pytest_collects_the_docstring_examples_of_both_packages() -> N
 
 def test_a_module_whose_extra_is_missing_is_left_out_by_name_while_a_broken_one_fails(tmp_path: Path) -> None:
     shutil.copy(ROOT / "conftest.py", tmp_path / "conftest.py")
+    (tmp_path / "tests").mkdir()  # the conftest's session isolation lives there
+    shutil.copy(ROOT / "tests" / "__init__.py", tmp_path / "tests" / "__init__.py")
+    shutil.copy(ROOT / "tests" / "fresh_home.py", tmp_path / "tests" / "fresh_home.py")
     package = tmp_path / "sb3_maml"
     package.mkdir()
     (package / "__init__.py").write_text("")

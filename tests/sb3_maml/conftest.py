@@ -9,6 +9,7 @@ import torch as th
 from gymnasium import spaces
 
 import sb3_maml  # noqa: F401  # registers MAML-PointNav-v0
+from sb3_maml.experiment import ExperimentConfig
 
 
 class BanditMetaEnv(gym.Env):
@@ -54,6 +55,20 @@ TINY = {
     "policy_kwargs": {"net_arch": {"pi": [16, 16], "vf": [8]}},
 }
 """A tiny configuration: one iteration is 4 tasks x 2 episodes x 10 steps x 2 phases = 160 steps."""
+
+POINT_NAV_RUN = ExperimentConfig(
+    env="MAML-PointNav-v0",
+    eval_env="MAML-PointNav-v0",
+    iterations=1,
+    meta_batch_size=2,
+    episodes_per_task=1,
+    max_episode_steps=10,
+    eval_freq=1,
+    eval_tasks=2,
+    eval_episodes=1,
+    checkpoint_freq=1,
+)
+"""An experiment of seconds: one iteration of 2 PointNav tasks x 1 episode of 10 steps."""
 
 
 @pytest.fixture(autouse=True)

@@ -16,24 +16,14 @@ import torch as th
 import yaml
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.experiment import ExperimentConfig, train
+from sb3_maml.experiment import train
+from tests.sb3_maml.conftest import POINT_NAV_RUN
 
 hub_constants = pytest.importorskip("huggingface_hub.constants", reason="the 'hub' extra is not installed")
 
 from sb3_maml import hub  # noqa: E402
 
-CONFIG = ExperimentConfig(
-    env="MAML-PointNav-v0",
-    eval_env="MAML-PointNav-v0",
-    iterations=1,
-    meta_batch_size=2,
-    episodes_per_task=1,
-    max_episode_steps=10,
-    eval_freq=1,
-    eval_tasks=2,
-    eval_episodes=1,
-    checkpoint_freq=1,
-)
+CONFIG = POINT_NAV_RUN
 
 
 @pytest.fixture(scope="module")

@@ -14,23 +14,13 @@ from stable_baselines3.common import logger as sb3_logger
 
 from sb3_maml import provenance
 from sb3_maml.cli import main
-from sb3_maml.experiment import ExperimentConfig, Sampling, train
+from sb3_maml.experiment import Sampling, train
 from sb3_maml.reporting.report import make_report
+from tests.sb3_maml.conftest import POINT_NAV_RUN
 
 ROOT = Path(__file__).parents[2]
 
-POINT_NAV = ExperimentConfig(
-    env="MAML-PointNav-v0",
-    eval_env="MAML-PointNav-v0",
-    iterations=1,
-    meta_batch_size=2,
-    episodes_per_task=1,
-    max_episode_steps=10,
-    eval_freq=1,
-    eval_tasks=2,
-    eval_episodes=1,
-    checkpoint_freq=1,
-)
+POINT_NAV = POINT_NAV_RUN
 """A run of seconds: one iteration of 2 PointNav tasks x 1 episode of 10 steps."""
 
 RECORDED = {"ml10-maml", "torch", "stable-baselines3", "sb3-contrib", "metaworld", "mujoco", "gymnasium", "numpy"}

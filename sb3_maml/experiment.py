@@ -33,6 +33,7 @@ from sb3_maml.checkpoints import (
 )
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline, evaluation_sampler
 from sb3_maml.maml_trpo import MAMLTRPO
+from sb3_maml.maml_trpo.hyperparameters import reported_steps
 from sb3_maml.protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.provenance import provenance, record_resume
 from sb3_maml.reporting.report import make_report
@@ -136,7 +137,7 @@ class ExperimentConfig:
     def reported_steps(self) -> int:
         """The inner steps after which a run's success is reported and evaluated during training: the trained
         ``num_inner_steps``, or 1 for the multi-task control (which trains with none)."""
-        return max(1, self.num_inner_steps)
+        return reported_steps(self.num_inner_steps)
 
     def model_kwargs(self) -> dict[str, Any]:
         return {

@@ -21,6 +21,16 @@ PAPER_POLICY_KWARGS: dict[str, Any] = {
 """The paper's networks: (100, 100) tanh Gaussian policy, learned diagonal std; (32, 32) tanh value MLP."""
 
 
+def reported_steps(num_inner_steps: int) -> int:
+    """The inner steps after which a model trained with ``num_inner_steps`` is evaluated, filmed and reported by
+    default: the trained ones, or 1 for the multi-task control (trained with none).
+
+    >>> reported_steps(0), reported_steps(2)
+    (1, 2)
+    """
+    return max(1, num_inner_steps)
+
+
 def check_hyperparameters(args: dict[str, Any]) -> None:
     """Refuse out-of-range hyperparameters before anything is built, saying what is allowed."""
     positive_ints = (

@@ -26,7 +26,12 @@ from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_ph
 from sb3_maml.callbacks import MetaProgressBarCallback, with_progress_bar
 from sb3_maml.checkpoints import load_intact
 from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached, torch_threads
-from sb3_maml.maml_trpo.hyperparameters import PAPER_ITERATIONS, PAPER_POLICY_KWARGS, check_hyperparameters
+from sb3_maml.maml_trpo.hyperparameters import (
+    PAPER_ITERATIONS,
+    PAPER_POLICY_KWARGS,
+    check_hyperparameters,
+    reported_steps,
+)
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
@@ -513,7 +518,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
         for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
         <sb3_maml.experiment.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
-        return max(1, self.num_inner_steps)
+        return reported_steps(self.num_inner_steps)
 
     @property
     def steps_per_iteration(self) -> int:

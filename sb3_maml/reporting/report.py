@@ -28,6 +28,7 @@ import numpy as np
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
+from sb3_maml.maml_trpo.hyperparameters import reported_steps
 from sb3_maml.provenance import provenance
 from sb3_maml.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
 
@@ -101,7 +102,7 @@ class RunLogs:
 
     @property
     def inner_steps(self) -> int:
-        return max(1, int(self.config.get("config", {}).get("num_inner_steps", 1)))  # 0: the multi-task control
+        return reported_steps(int(self.config.get("config", {}).get("num_inner_steps", 1)))
 
 
 def _percent_by_family(result: AdaptationResult, column: int) -> dict[str, float]:

@@ -1,6 +1,6 @@
 """The learner at the paper's configuration: the outer step with eager and with recorded tangents, side by side.
 
-    python -m benchmarks.learner [--repeats 3] [--threads 2]
+    python -m benchmarks.learner [--repeats 3] [--threads 2] [--fisher-subsample 1 5 10]
 
 Collects one meta-batch of the paper's configuration (20 tasks x 10 episodes x 150 steps, two phases; worker
 processes), then times ``MAMLTRPO._outer_step`` on it ``--repeats`` times each way, alternating: with the
@@ -9,6 +9,10 @@ recording (:class:`sb3_maml.maml_trpo.fisher.TangentMap`, the default at this si
 printed apart). Both give bitwise the same step (checked here). Also printed: the matrix-product FLOPs of one
 Fisher-vector product, counted by torch's profiler, and the rate of a batched product of the policy's largest
 layer, which together give the compute floor of the 12 products an outer step takes.
+
+``--fisher-subsample K ...`` then times the outer step (recorded tangents) with the Fisher-vector products on
+every K-th post-adaptation sample (``MAMLTRPO(fisher_subsample=K)``), the values in turn within each repeat, with
+each one's ratio to K=1 and how far its step lands from K=1's (the relative distance of the parameters).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any
 
 import torch as th
 from stable_baselines3.common.callbacks import CallbackList
@@ -30,6 +35,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3, help="outer steps timed each way (default 3)")
     parser.add_argument("--threads", type=int, default=2, help="torch threads of the outer step (default 2)")
+    parser.add_argument(
+        "--fisher-subsample", type=int, nargs="+", default=[], metavar="K", help="Fisher subsamples (e.g. 1 5 10)"
+    )
     args = parser.parse_args()
     model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=2)
     model.set_logger(configure(None, []))
@@ -39,8 +47,9 @@ def main() -> None:
     phases, state = list(model._phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
     th.set_num_threads(args.threads)
 
-    def outer_step(record: bool) -> tuple[float, th.Tensor]:
+    def outer_step(record: bool, subsample: int = 1) -> tuple[float, th.Tensor]:
         fisher.TRACE_MIN_SAMPLES = 0 if record else 10**12
+        model.fisher_subsample = subsample
         model.policy.load_state_dict(state)
         model._phases = phases
         th.manual_seed(0)  # the conjugate-gradient solver's start
@@ -90,6 +99,28 @@ def main() -> None:
     print(f"one Fisher-vector product: {flops / 1e9:.1f} GFLOP of matrix products")
     print(f"batched (20, 1500, 100) x (100, 100) products: {rate / 1e9:.0f} GFLOP/s on {args.threads} threads")
     print(f"floor of 12 products at that rate: {floor:.2f} s (the recorded outer step is {recorded / floor:.1f}x it)")
+    if args.fisher_subsample:
+        model.policy.load_state_dict(state)
+        start = trust_region.flatten([p.detach().clone() for p in model.policy.parameters()])
+        subsampled(outer_step, sorted(set(args.fisher_subsample) | {1}), args.repeats, start)
+
+
+def subsampled(outer_step: Any, values: list[int], repeats: int, start: th.Tensor) -> None:
+    """The outer step with the Fisher on every K-th sample, the values in turn within each repeat."""
+    for k in values:
+        outer_step(True, k)  # records each shape once
+    times: dict[int, list[float]] = {k: [] for k in values}
+    steps = {}
+    for _ in range(repeats):
+        for k in values:
+            seconds, steps[k] = outer_step(True, k)
+            times[k].append(seconds)
+    full = statistics.median(times[1])
+    print(f"outer step with the Fisher on every K-th sample (median of {repeats}, recorded tangents):")
+    for k in values:
+        median = statistics.median(times[k])
+        apart = float((steps[k] - steps[1]).norm() / (steps[1] - start).norm().clamp_min(1e-30))
+        print(f"  K={k:<3} {median:6.2f} s  {median / full:.2f}x K=1's time; lands {apart:.3f} of K=1's step away")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """MAML-TRPO meta-iterations at the paper's configuration, with 1 and N sampler workers, side by side.
 
-    python benchmarks/meta_iteration.py [--workers 1 2] [--iterations 1] [--env ML10-train-v0]
-        [--sampler process ray ray-cluster]
+    python -m benchmarks.meta_iteration [--workers 1 2] [--iterations 1] [--env ML10-train-v0]
+        [--sampler process ray ray-cluster] [--against DIR [--repeats 2]]
 
 Paper configuration: 20 tasks x 10 episodes x 150 steps, before and after one inner step (60,000 env steps
 per iteration), second-order outer step with 10 conjugate-gradient iterations. Each worker count runs in a
@@ -23,6 +23,10 @@ table gives each backend's start-up, per-iteration sampling time and sampling st
 process sampler's with the same number of workers, measured in the same run, and whether the policy's
 parameters after the run are bitwise those of the process sampler's run (a digest of the ``state_dict``). Each
 run's row ends with that digest too, to compare commits: speed work must leave it unchanged.
+
+``--against DIR`` measures another checkout (a ``git archive`` export or worktree of an older commit) beside this
+one in the same run, each worker count ``--repeats`` times in turn (this, the other, this, ...): the median
+seconds per iteration of each (start-up apart), their ratio, and whether both end with the same parameters.
 """
 
 from __future__ import annotations
@@ -162,6 +166,8 @@ def main() -> None:
         action="store_true",
         help="split the workers' env time by the shares of a profiled collection (about a minute more)",
     )
+    parser.add_argument("--against", type=Path, help="another checkout to measure beside this one, in turn")
+    parser.add_argument("--repeats", type=int, default=2, help="runs of each checkout with --against (default 2)")
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child is not None:
@@ -169,6 +175,9 @@ def main() -> None:
         return
     one_env = harmonic_mean([stock_rate(f, 2000) for f in ml10_gym.TRAIN_TASKS])
     print(f"one stock env, training families (harmonic mean): {one_env:,.0f} steps/s")
+    if args.against is not None:
+        compare_checkouts(args.against, args.workers, args.iterations, args.env, args.repeats, one_env)
+        return
     results: Results = {}
     for sampler in args.sampler:
         if len(args.sampler) > 1:
@@ -178,10 +187,7 @@ def main() -> None:
             f"{'steps/s':>9}{'x one env':>10}{'peak MB':>9}  parameters"
         )
         for workers in args.workers:
-            command = [sys.executable, "-m", "benchmarks.meta_iteration", "--child", str(workers)]
-            command += ["--iterations", str(args.iterations), "--env", args.env, "--sampler", sampler]
-            out = subprocess.run(command, capture_output=True, text=True, check=True)
-            r = json.loads(out.stdout.strip().splitlines()[-1])
+            r = run_child(Path(__file__).resolve().parents[1], workers, args.iterations, args.env, sampler)
             results[sampler, workers] = r
             total = r["startup_s"] + r["sampling_s"] + r["learner_s"]
             rate = r["steps"] / total
@@ -194,6 +200,49 @@ def main() -> None:
     print_breakdown(results, args.iterations, shares)
     if len(args.sampler) > 1 and "process" in args.sampler:
         print_ratios(results, args.sampler, args.workers, args.iterations)
+
+
+def run_child(checkout: Path, workers: int, iterations: int, env_id: str, sampler: str = "process") -> dict[str, Any]:
+    """One child run of ``checkout``'s own ``benchmarks.meta_iteration`` in a fresh interpreter."""
+    command = [sys.executable, "-m", "benchmarks.meta_iteration", "--child", str(workers)]
+    command += ["--iterations", str(iterations), "--env", env_id, "--sampler", sampler]
+    environment = {**os.environ, "PYTHONPATH": str(checkout)}
+    out = subprocess.run(command, cwd=checkout, env=environment, capture_output=True, text=True, check=True)
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def compare_checkouts(
+    against: Path, workers: list[int], iterations: int, env_id: str, repeats: int, one_env: float
+) -> None:
+    """This checkout and ``against``, in turn, ``repeats`` times per worker count: per-iteration seconds."""
+    import statistics
+
+    here = Path(__file__).resolve().parents[1]
+    checkouts = {"this checkout": here, str(against): against.resolve()}
+    print(f"per iteration (median of {repeats} runs of {iterations} iterations each, start-up apart)")
+    header = f"{'checkout':<36}{'workers':>8}{'iteration s':>12}{'sampling s':>11}{'learner s':>10}{'x one env':>10}"
+    print(f"{header}  parameters")
+    for count in workers:
+        runs: dict[str, list[dict[str, Any]]] = {name: [] for name in checkouts}
+        for _ in range(repeats):
+            for name, checkout in checkouts.items():
+                runs[name].append(run_child(checkout, count, iterations, env_id))
+        seconds = {}
+        for name, rs in runs.items():
+            seconds[name] = statistics.median((r["sampling_s"] + r["learner_s"]) / iterations for r in rs)
+            sampling = statistics.median(r["sampling_s"] / iterations for r in rs)
+            learner = statistics.median(r["learner_s"] / iterations for r in rs)
+            rate = rs[0]["steps"] / iterations / seconds[name]
+            digests = sorted({r["digest"] for r in rs})
+            print(
+                f"{name:<36}{count:>8}{seconds[name]:>12.2f}{sampling:>11.2f}{learner:>10.2f}{rate / one_env:>10.2f}"
+                f"  {', '.join(digests)}"
+            )
+        mine, theirs = runs["this checkout"][0]["digest"], runs[str(against)][0]["digest"]
+        print(
+            f"{'':<36}{count:>8}  this checkout takes {seconds['this checkout'] / seconds[str(against)]:.2f}x the "
+            f"other's wall time per iteration; parameters {'the same' if mine == theirs else 'DIFFERENT'}"
+        )
 
 
 def env_shares() -> dict[str, float]:

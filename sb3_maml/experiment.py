@@ -75,6 +75,8 @@ class ExperimentConfig:
     adapt_log_std: bool = True
     """Whether the inner step adapts the Gaussian's ``log_std``."""
     target_kl: float = 0.01
+    fisher_subsample: int = 1
+    """The outer step's Fisher-vector products on every k-th post-adaptation sample (1: all, the paper's)."""
     first_order: bool = False
     baseline: Baseline = "value"
     eval_freq: int = 10
@@ -148,6 +150,7 @@ class ExperimentConfig:
             "learn_inner_lr": self.learn_inner_lr,
             "adapt_log_std": self.adapt_log_std,
             "target_kl": self.target_kl,
+            "fisher_subsample": self.fisher_subsample,
             "first_order": self.first_order,
             "baseline": self.baseline,
         }

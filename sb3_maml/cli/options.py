@@ -99,6 +99,13 @@ def training_options(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument("--target-kl", type=POSITIVE_FLOAT, help=f"outer KL bound (paper: {paper.target_kl})")
     group.add_argument(
+        "--fisher-subsample",
+        type=POSITIVE_INT,
+        metavar="K",
+        help="the outer step's Fisher-vector products on every K-th post-adaptation sample of each task, as OpenAI "
+        f"Baselines' TRPO uses every 5th (the gradient and line search use all; paper: {paper.fisher_subsample})",
+    )
+    group.add_argument(
         "--first-order", action="store_true", default=None, help="first-order MAML (paper: second order)"
     )
     group.add_argument(

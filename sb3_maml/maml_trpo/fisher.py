@@ -87,8 +87,8 @@ class AdaptedOutputs:
 
 
 TRACE_MIN_SAMPLES = 8192
-"""Post-adaptation samples from which :class:`TangentMap` records the forward pass (recording costs about a
-second once; below this size the eager pass is cheap anyway)."""
+"""Samples (post-adaptation and inner-step, per task summed over tasks) from which :class:`TangentMap` records the
+forward pass (recording costs about a second once; below this size the eager pass is cheap anyway)."""
 
 
 class TangentMap:
@@ -109,7 +109,8 @@ class TangentMap:
 
     def __init__(self, adapted_outputs: AdaptedOutputs, record: bool | None = None) -> None:
         self.adapted_outputs = adapted_outputs
-        samples = adapted_outputs.post_observations.shape[0] * adapted_outputs.post_observations.shape[1]
+        observations = [adapted_outputs.post_observations, *(step.observations for step in adapted_outputs.inner)]
+        samples = sum(t.shape[0] * t.shape[1] for t in observations)
         if record is None:
             record = samples >= TRACE_MIN_SAMPLES and adaptation.is_plain_mlp(adapted_outputs.policy)
         self.record = record

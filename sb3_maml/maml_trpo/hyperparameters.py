@@ -37,6 +37,7 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
         "meta_batch_size",
         "episodes_per_task",
         "cg_max_steps",
+        "fisher_subsample",
         "line_search_max_iter",
         "batch_size",
     )

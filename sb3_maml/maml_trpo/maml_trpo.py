@@ -70,6 +70,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
     :param cg_max_steps: conjugate-gradient iterations.
     :param cg_damping: damping added to the Fisher-vector products.
+    :param fisher_subsample: compute the Fisher-vector products on every k-th post-adaptation sample of each task
+        (OpenAI Baselines' TRPO uses every 5th); the gradient and the line search keep every sample. 1 (the paper's)
+        uses them all.
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
     :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"`` or
@@ -114,6 +117,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         target_kl: float = 0.01,
         cg_max_steps: int = 10,
         cg_damping: float = 1e-5,
+        fisher_subsample: int = 1,
         line_search_shrinking_factor: float = 0.8,
         line_search_max_iter: int = 15,
         baseline: Baseline = "value",
@@ -167,6 +171,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.target_kl = target_kl
         self.cg_max_steps = cg_max_steps
         self.cg_damping = cg_damping
+        self.fisher_subsample = fisher_subsample
         self.line_search_shrinking_factor = line_search_shrinking_factor
         self.line_search_max_iter = line_search_max_iter
         self.baseline = baseline
@@ -444,6 +449,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
             target_kl=self.target_kl,
             cg_max_steps=self.cg_max_steps,
             cg_damping=self.cg_damping,
+            fisher_subsample=self.fisher_subsample,
             shrink=self.line_search_shrinking_factor,
             max_candidates=self.line_search_max_iter,
             log_step_sizes=self.log_inner_lr,

@@ -59,6 +59,7 @@ def trpo_outer_step(
     shrink: float,
     max_candidates: int,
     log_step_sizes: th.Tensor | None = None,
+    fisher_subsample: int = 1,
 ) -> OuterStepResult:
     """Update ``policy``'s actor parameters (and ``log_step_sizes``) in place by one MAML-TRPO step (or leave them as
     they are).
@@ -66,6 +67,8 @@ def trpo_outer_step(
     :param phases: the meta-batch: the data of each inner step, then the post-adaptation data.
     :param log_step_sizes: learned inner step sizes (:func:`~sb3_maml.adaptation.adapt_parameters`), or None for
         ``inner_lr``.
+    :param fisher_subsample: the Fisher-vector products (and the trust region's curvature along the direction) on
+        every k-th post-adaptation sample of each task; the gradient and the line search on all of them.
     """
     own = dict(policy.named_parameters())
     names, actor_params = list(actor_names), [cast(th.Tensor, own[name]) for name in actor_names]
@@ -75,14 +78,14 @@ def trpo_outer_step(
     inner: list[adaptation.StepData] = list(phases[:-1])
     post: adaptation.StepData = phases[-1]
 
-    def linearize() -> tuple[fisher.AdaptedOutputs, fisher.Linearization]:
+    def linearize(every: int = 1) -> tuple[fisher.AdaptedOutputs, fisher.Linearization]:
         adapted_outputs = fisher.AdaptedOutputs(
             policy,
             names,
             actor_params,
             adapted_names,
             inner,
-            post.observations,
+            post.observations if every == 1 else post.observations[:, ::every],
             inner_lr,
             second_order,
             STEP_SIZE_NAME if log_step_sizes is not None else None,
@@ -115,7 +118,8 @@ def trpo_outer_step(
     surrogate, _ = surrogate_and_kl(outputs, log_std)
     d_outputs, d_log_std = th.autograd.grad(surrogate, [outputs, log_std], allow_unused=True)
     gradient = linear.pull_back(d_outputs, th.zeros_like(log_std) if d_log_std is None else d_log_std)
-    fisher_product = linear.fisher_vector_product(cg_damping)
+    fisher_linear = linear if fisher_subsample == 1 else linearize(fisher_subsample)[1]
+    fisher_product = fisher_linear.fisher_vector_product(cg_damping)
     direction = conjugate_gradient_solver(fisher_product, gradient, max_iter=cg_max_steps)
     if not bool(th.isfinite(direction).all()):
         return OuterStepResult(

@@ -146,6 +146,16 @@ def test_the_adaptation_levers_reach_the_configuration_when_given(command: str) 
     assert (control.num_inner_steps, control.baseline, control.reported_steps) == (0, "linear", 1)
 
 
+def test_a_subsampled_fisher_reaches_the_model_when_given() -> None:
+    def config(*flags: str) -> ExperimentConfig:
+        return run_config(build_parser().parse_args(["train", "--out", "x", *flags]))
+
+    assert config().model_kwargs()["fisher_subsample"] == 1  # the paper's: every sample
+    assert config("--fisher-subsample", "5").model_kwargs()["fisher_subsample"] == 5
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--out", "x", "--fisher-subsample", "0"])
+
+
 def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     assert main(["plot", str(tmp_path / "nope")]) == 2
     assert "no run directory" in caplog.text

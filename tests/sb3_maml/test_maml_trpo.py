@@ -76,6 +76,7 @@ def test_paper_defaults() -> None:
         ({"n_steps": 0}, "n_steps"),
         ({"line_search_shrinking_factor": 1.0}, "line_search_shrinking_factor"),
         ({"gamma": 1.5}, "gamma"),
+        ({"fisher_subsample": 0}, "fisher_subsample"),
         ({"meta_batch_size": 2.5}, "meta_batch_size"),
     ],
 )
@@ -154,6 +155,18 @@ def test_rejected_line_search_leaves_every_parameter_bit_identical(monkeypatch: 
     assert model.logger.name_to_value["train/line_search_success"] == 0.0
     for key, value in model.policy.state_dict().items():
         assert th.equal(value, before[key]), key
+
+
+def test_a_subsampled_fisher_changes_the_step_but_keeps_it_within_the_kl_bound_on_every_sample() -> None:
+    steps = {}
+    for k in (1, 5):
+        model = tiny_model(target_kl=0.02, fisher_subsample=k)
+        run_one_iteration(model)
+        model.train()
+        assert model.logger.name_to_value["train/line_search_success"] == 1.0
+        assert 0 < model.logger.name_to_value["train/kl"] <= 0.02  # the line search's KL, on all samples
+        steps[k] = actor_state(model)
+    assert any(not th.equal(steps[1][key], steps[5][key]) for key in steps[1])
 
 
 def test_policy_holds_no_graph_after_train() -> None:

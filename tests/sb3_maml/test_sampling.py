@@ -353,3 +353,71 @@ def test_a_ctrl_c_in_the_middle_of_a_send_costs_no_timeout_and_no_restart_in_the
     np.testing.assert_array_equal(rollouts.observations, reference.observations)
     np.testing.assert_array_equal(rollouts.actions, reference.actions)
     sampler.close()
+
+
+class SlowEastOfZero(PointNavEnv):
+    """Steps take 2 ms longer for goals with x > 0: two task 'families' of different step cost."""
+
+    def step(self, action: Any) -> Any:
+        import time
+
+        if self.get_task()[0] > 0:
+            time.sleep(0.002)
+        return super().step(action)
+
+
+def east_of_zero(task: Any) -> bool:
+    return bool(task[0] > 0)
+
+
+def slow_east_factory() -> gym.Env:
+    return gym.wrappers.TimeLimit(SlowEastOfZero(), 10)
+
+
+def test_workers_learn_which_tasks_cost_more_and_split_them_evenly_next_time() -> None:
+    from sb3_maml.sampling.balance import StepCosts
+
+    tasks = [(0.1, 0.2), (-0.3, 0.1), (0.4, -0.4), (-0.2, 0.3)]  # slow, fast, slow, fast
+    sampler, params = worker_sampler(env_factory=slow_east_factory)
+    sampler.costs = StepCosts(group=east_of_zero)
+    assert sampler.costs.shares(tasks, 2) == [[0, 2], [1, 3]]  # nothing measured: dealt in turn, both slow on one
+    rollouts = sampler.collect(tasks, params, 30, lambda *_: True, 0)
+    assert rollouts.task_seconds[0] > rollouts.task_seconds[1] + 0.03  # 30 steps x 2 ms, measured in the worker
+    assert sampler.costs.shares(tasks, 2) == [[0, 1], [2, 3]]  # one slow and one fast each
+    sampler.close()
+
+
+def test_rollouts_and_callback_steps_do_not_depend_on_how_the_tasks_are_shared_out() -> None:
+    from sb3_maml.sampling import LocalSampler
+    from sb3_maml.sampling.balance import StepCosts
+    from sb3_maml.sampling.base import RecordedSteps
+
+    local_steps = RecordedSteps()
+    reference_sampler, params = worker_sampler(env_factory=slow_east_factory)
+    local = LocalSampler(slow_east_factory, MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY).policy)
+    reference = local.collect(TASKS, params, 25, local_steps, 7)
+    reference_sampler.close()
+    for priced in (
+        {TASKS[0]: 9.0, TASKS[1]: 1.0, TASKS[2]: 1.0, TASKS[3]: 1.0},
+        {TASKS[3]: 5.0, **dict.fromkeys(TASKS[:3], 1.0)},
+    ):
+        sampler, _ = worker_sampler(env_factory=slow_east_factory, n_workers=2)
+        sampler.costs = StepCosts(group=lambda task: task)
+        sampler.costs.seconds_per_step = dict(priced)
+        shares = sampler.costs.shares(TASKS, 2)
+        assert shares not in ([[0, 1], [2, 3]], [[0, 2], [1, 3]])  # neither the old split nor dealt in turn
+        steps = RecordedSteps()
+        rollouts = sampler.collect(TASKS, params, 25, steps, 7)
+        for name in ("observations", "actions", "rewards", "episode_starts", "log_probs"):
+            np.testing.assert_array_equal(getattr(rollouts, name), getattr(reference, name), err_msg=name)
+        assert rollouts.episode_returns == reference.episode_returns
+        assert rollouts.episode_successes == reference.episode_successes
+        assert len(steps.steps) == len(local_steps.steps)
+        for (infos, dones), (local_infos, local_dones) in zip(steps.steps, local_steps.steps, strict=True):
+            np.testing.assert_array_equal(dones, local_dones)
+            assert [sorted(i) for i in infos] == [sorted(i) for i in local_infos]
+            assert [i.get("episode", {}).get("r") for i in infos] == [
+                i.get("episode", {}).get("r") for i in local_infos
+            ]
+        sampler.close()
+    local.close()

@@ -37,9 +37,6 @@ class Rollouts:
     episode_successes: list[list[float]] = field(default_factory=list)  # 1.0 if any step succeeded
     task_names: list[str | None] = field(default_factory=list)  # info["task_name"] where the env gives one
     unstable_steps: int = 0  # steps whose observation was not finite or whose info said "sim_unstable"
-    task_seconds: list[float] = field(default_factory=list)
-    """Seconds each task's env took to step and reset (NaN where the VecEnv does not step its columns one by one
-    here); what :class:`~sb3_maml.sampling.balance.StepCosts` balances workers by."""
     seconds: dict[str, float] = field(default_factory=dict)
     """Where the collection's time went, summed over the processes that stepped: ``"env"`` (the VecEnv's steps
     and resets), ``"policy"`` (the batched policy), ``"loop"`` (the rest of the collection loop)."""
@@ -49,40 +46,20 @@ class Rollouts:
         return int(self.observations.shape[0])
 
     @classmethod
-    def gather(cls, parts: Sequence[Rollouts], shares: Sequence[Sequence[int]]) -> Rollouts:
-        """Join the rollouts of task groups into one in task order: ``parts[k]`` holds, in order, the tasks whose
-        indices ``shares[k]`` lists (together the shares list each task once)."""
-        order = task_order(shares, [p.n_tasks for p in parts])
-
-        def joined(name: str) -> list[Any]:
-            items = [item for p in parts for item in getattr(p, name)]
-            return [items[i] for i in order]
-
+    def concatenate(cls, parts: Sequence[Rollouts]) -> Rollouts:
+        """Join rollouts of consecutive task groups into one, in order."""
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in _ARRAYS}
         return cls(
-            **{name: np.concatenate([getattr(p, name) for p in parts])[order] for name in _ARRAYS},
-            episode_returns=joined("episode_returns"),
-            episode_successes=joined("episode_successes"),
-            task_names=joined("task_names"),
+            **arrays,
+            episode_returns=[r for p in parts for r in p.episode_returns],
+            episode_successes=[s for p in parts for s in p.episode_successes],
+            task_names=[n for p in parts for n in p.task_names],
             unstable_steps=sum(p.unstable_steps for p in parts),
-            task_seconds=joined("task_seconds"),
             seconds={k: sum(p.seconds.get(k, 0.0) for p in parts) for k in {k for p in parts for k in p.seconds}},
         )
 
 
 _ARRAYS = ("observations", "actions", "rewards", "episode_starts", "log_probs")
-
-
-def task_order(shares: Sequence[Sequence[int]], sizes: Sequence[int]) -> np.ndarray:
-    """Where each task of the call sits in the parts' items laid end to end: the inverse of the shares, which
-    must list each of the call's tasks once, ``sizes[k]`` of them in share k.
-
-    >>> task_order([[0, 2], [1]], [2, 1]).tolist()
-    [0, 2, 1]
-    """
-    indices = np.concatenate([np.asarray(s, dtype=np.int64) for s in shares]) if shares else np.zeros(0, np.int64)
-    if [len(s) for s in shares] != list(sizes) or not np.array_equal(np.sort(indices), np.arange(len(indices))):
-        raise ValueError(f"shares {[list(s) for s in shares]} do not list each of the {sum(sizes)} tasks once")
-    return np.argsort(indices, kind="stable")
 
 
 class StopCollection(Exception):
@@ -105,17 +82,14 @@ class RecordedSteps:
         return True
 
     @classmethod
-    def gather(cls, parts: Sequence[RecordedSteps], shares: Sequence[Sequence[int]]) -> RecordedSteps:
-        """The steps of task groups collected side by side (the same number of steps each), joined step by step
-        in task order as one vectorised collection of all their tasks would have made them; ``parts[k]`` stepped
-        the tasks ``shares[k]`` lists, as :meth:`Rollouts.gather`."""
+    def concatenate(cls, parts: Sequence[RecordedSteps]) -> RecordedSteps:
+        """The steps of consecutive task groups collected side by side (the same number of steps each), joined
+        step by step as one vectorised collection of all their tasks would have made them."""
         if len({len(p.steps) for p in parts}) > 1:
             raise ValueError(f"cannot join recordings of {sorted({len(p.steps) for p in parts})} steps side by side")
-        order = task_order(shares, [len(s) for s in shares])
         out = cls()
         for step in zip(*(p.steps for p in parts), strict=True):
-            infos = [info for infos, _ in step for info in infos]
-            out.steps.append(([infos[i] for i in order], np.concatenate([d for _, d in step])[order]))
+            out.steps.append(([info for infos, _ in step for info in infos], np.concatenate([d for _, d in step])))
         return out
 
     def replay(self, on_step: StepHook) -> None:
@@ -184,26 +158,11 @@ class Sampler(Protocol):
         ...
 
 
-def task_seeds(seed: int | Sequence[int], n_tasks: int) -> list[int]:
-    """The seed of each of ``n_tasks`` tasks: ``seed + i`` for an int, else the sequence itself (one per task).
-
-    >>> task_seeds(10, 3), task_seeds([10, 12], 2)
-    ([10, 11, 12], [10, 12])
-    """
-    if isinstance(seed, int | np.integer):
-        return [int(seed) + i for i in range(n_tasks)]
-    seeds = [int(s) for s in seed]
-    if len(seeds) != n_tasks:
-        raise ValueError(f"{len(seeds)} seeds given for {n_tasks} tasks: give one per task, or one int")
-    return seeds
-
-
-def action_noise(n_tasks: int, n_steps: int, noise_shape: tuple[int, ...], seed: int | Sequence[int]) -> th.Tensor:
-    """Standard-normal noise of shape (T, n_steps, *noise_shape), task i from a generator seeded with its
-    :func:`task_seeds` entry (``seed + i`` for an int)."""
+def action_noise(n_tasks: int, n_steps: int, noise_shape: tuple[int, ...], seed: int) -> th.Tensor:
+    """Standard-normal noise of shape (T, n_steps, *noise_shape), task i from a generator seeded ``seed + i``."""
     out = th.empty((n_tasks, n_steps, *noise_shape))
-    for i, task_seed in enumerate(task_seeds(seed, n_tasks)):
-        out[i] = th.randn((n_steps, *noise_shape), generator=th.Generator().manual_seed(task_seed))
+    for i in range(n_tasks):
+        out[i] = th.randn((n_steps, *noise_shape), generator=th.Generator().manual_seed(seed + i))
     return out
 
 

@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.meta_env import Prebuilt
-from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample, task_seeds
+from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample
 
 
 class VecEnvSampler:
@@ -43,18 +43,14 @@ class VecEnvSampler:
         params: Params,
         n_steps: int,
         on_step: StepHook,
-        seed: int | Sequence[int] = 0,
+        seed: int = 0,
         deterministic: bool = False,
     ) -> Rollouts:
         """Run each task for ``n_steps`` steps with its slice of ``params``; see :meth:`Sampler.collect`.
 
-        :param seed: task i draws its resets and action noise from ``seed + i``, or from ``seed[i]`` for a
-            sequence of one seed per task (the shares of a balanced sampler worker; a VecEnv other than a
-            DummyVecEnv takes only seeds that follow each other within a wave).
         :param deterministic: act with the distribution's mode (the Gaussian's mean, the categorical's
             argmax) instead of sampling; ``log_probs`` are still those of the actions taken.
         """
-        seeds = task_seeds(seed, len(tasks))
         n_tasks, n_envs = len(tasks), self.env.num_envs
         if n_tasks % n_envs:
             raise ValueError(f"{n_tasks} tasks do not fill whole waves of the VecEnv's {n_envs} envs")
@@ -69,14 +65,13 @@ class VecEnvSampler:
             episode_returns=[[] for _ in tasks],
             episode_successes=[[] for _ in tasks],
             task_names=[None for _ in tasks],
-            task_seconds=[0.0 for _ in tasks],
         )
         start = time.perf_counter()
         out.seconds = {"env": 0.0, "policy": 0.0}
         for first in range(0, n_tasks, n_envs):
             columns = slice(first, first + n_envs)
             wave_params = {k: v[columns] for k, v in params.items()}
-            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seeds[columns], deterministic)
+            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first, deterministic)
         out.seconds["loop"] = time.perf_counter() - start - out.seconds["env"] - out.seconds["policy"]
         return out
 
@@ -88,19 +83,19 @@ class VecEnvSampler:
         on_step: StepHook,
         out: Rollouts,
         first: int,
-        seeds: list[int],
+        seed: int,
         deterministic: bool,
     ) -> None:
         env, n_envs = self.env, self.env.num_envs
         for j, task in enumerate(tasks):
             env.env_method("set_task", task, indices=[j])
+        env.seed(seed)  # column j resets with seed + j: the task's own stream
         clock = time.perf_counter()
-        column_seconds = np.zeros(n_envs)  # stays 0 for a VecEnv that steps its columns elsewhere
-        obs = reset_envs(env, seeds, column_seconds)  # the tasks take effect at this reset
+        obs = env.reset()  # the tasks take effect at this reset
         env_seconds, policy_seconds, stopped = time.perf_counter() - clock, 0.0, False
         discrete = isinstance(env.action_space, spaces.Discrete)
         noise_shape = (int(env.action_space.n),) if discrete else tuple(env.action_space.shape or ())  # type: ignore[attr-defined]
-        noise = action_noise(n_envs, n_steps, noise_shape, seeds)
+        noise = action_noise(n_envs, n_steps, noise_shape, seed)
         episode_start = np.ones(n_envs, dtype=np.float32)
         episode_rewards: list[list[float]] = [[] for _ in range(n_envs)]
         running_success = np.zeros(n_envs)
@@ -130,7 +125,7 @@ class VecEnvSampler:
             else:
                 env_actions = actions_np.reshape(n_envs).astype(np.int64)
             stepped = time.perf_counter()
-            new_obs, rewards, dones, infos = step_envs(env, env_actions, column_seconds)
+            new_obs, rewards, dones, infos = step_envs(env, env_actions)
             policy_seconds += stepped - clock
             env_seconds += time.perf_counter() - stepped
             finite = np.isfinite(new_obs).reshape(n_envs, -1).all(axis=1)
@@ -162,8 +157,6 @@ class VecEnvSampler:
                 break
         out.seconds["env"] += env_seconds
         out.seconds["policy"] += policy_seconds
-        timed = isinstance(env, DummyVecEnv)
-        out.task_seconds[first : first + n_envs] = column_seconds.tolist() if timed else [float("nan")] * n_envs
         if stopped:
             raise StopCollection
 
@@ -171,49 +164,22 @@ class VecEnvSampler:
         self.env.close()
 
 
-def reset_envs(env: VecEnv, seeds: Sequence[int], seconds: np.ndarray) -> np.ndarray:
-    """``env.seed(seeds[0]); env.reset()``, column j reset with ``seeds[j]``; for a DummyVecEnv, the same done by
-    hand (any seeds, each column's seconds added to ``seconds``), its observations in the observation space's
-    dtype as DummyVecEnv stores them.
-
-    :raises ValueError: for seeds that do not follow each other, on a VecEnv that resets its columns elsewhere.
-    """
-    if not isinstance(env, DummyVecEnv):
-        if list(seeds) != list(range(seeds[0], seeds[0] + env.num_envs)):
-            raise ValueError(f"{type(env).__name__} seeds its envs seed, seed + 1, ...: it cannot reset with {seeds}")
-        env.seed(seeds[0])
-        return env.reset()  # type: ignore[return-value]
-    observations = []
-    for j, sub_env in enumerate(env.envs):
-        clock = time.perf_counter()
-        obs, _ = sub_env.reset(seed=seeds[j])
-        seconds[j] += time.perf_counter() - clock
-        observations.append(obs)
-    return np.stack(observations).astype(env.observation_space.dtype, copy=False)
-
-
-def step_envs(
-    env: VecEnv, actions: np.ndarray, seconds: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+def step_envs(env: VecEnv, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
     """``env.step(actions)``; for a DummyVecEnv, the same done by hand without its per-step deep copy of
-    every info dict (a tenth of a step's time with 20 ML10 envs), with the rewards as the envs gave them
-    (float64, where DummyVecEnv rounds them to float32), and each column's seconds (its step and any reset)
-    added to ``seconds``."""
+    every info dict (a tenth of a step's time with 20 ML10 envs), and with the rewards as the envs gave them
+    (float64, where DummyVecEnv rounds them to float32)."""
     if not isinstance(env, DummyVecEnv):
         return env.step(actions)  # type: ignore[return-value]
     observations, infos = [], []
     rewards = np.zeros(env.num_envs)
     dones = np.zeros(env.num_envs, dtype=bool)
     for j, sub_env in enumerate(env.envs):
-        clock = time.perf_counter()
         obs, reward, terminated, truncated, info = sub_env.step(actions[j])
         dones[j], rewards[j] = terminated or truncated, reward
         if dones[j]:  # as DummyVecEnv does: keep the last observation, start the next episode
             info["TimeLimit.truncated"] = truncated and not terminated
             info["terminal_observation"] = obs
             obs, _ = sub_env.reset()
-        if seconds is not None:
-            seconds[j] += time.perf_counter() - clock
         observations.append(obs)
         infos.append(info)
     return np.stack(observations), rewards, dones, infos
@@ -252,10 +218,9 @@ class LocalSampler:
         params: Params,
         n_steps: int,
         on_step: StepHook,
-        seed: int | Sequence[int] = 0,
+        seed: int = 0,
         deterministic: bool = False,
     ) -> Rollouts:
-        """See :meth:`VecEnvSampler.collect` (``seed`` may be one seed per task)."""
         self.reserve(len(tasks))
         if self._sampler is None or self._sampler.env.num_envs != len(tasks):
             self._sampler = VecEnvSampler(DummyVecEnv([Prebuilt(e) for e in self.envs[: len(tasks)]]), self.policy)

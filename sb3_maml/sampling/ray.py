@@ -1,4 +1,4 @@
-"""Sampling on a Ray cluster: actors that each step a block of a meta-batch's tasks, balanced by family cost.
+"""Sampling on a Ray cluster: actors that each step a contiguous block of a meta-batch's tasks.
 
 Ray core only, imported when a :class:`RaySampler` is built (``pip install "ml10-maml[ray]"``); nothing
 else in the package needs it. The actors (one CPU each, spread over the nodes) build their envs once from
@@ -50,8 +50,7 @@ import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.balance import StepCosts
-from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook, task_seeds
+from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.local import LocalSampler
 from sb3_maml.sampling.workers import EnvFactory
 from sb3_maml.validation import check_int
@@ -103,17 +102,17 @@ class BlockActor:
         payload: list[Any],
         tasks: Sequence[Any],
         params: dict[str, np.ndarray],
-        rows: list[int],
+        first: int,
         n_steps: int,
-        seeds: list[int],
+        seed: int,
         deterministic: bool,
     ) -> tuple[Rollouts, RecordedSteps]:
-        """Collect the block of ``tasks``, tasks ``rows`` of the call, with those rows of ``params`` and one seed
-        per task."""
+        """Collect the block of ``tasks`` starting at task ``first`` of the call, with its rows of ``params``."""
         self.load(key, payload)
-        torch_params = {k: th.from_numpy(v[rows]) for k, v in params.items()}  # fancy indexing: writable copies
+        rows = slice(first, first + len(tasks))
+        torch_params = {k: th.from_numpy(np.array(v[rows])) for k, v in params.items()}  # writable copies
         steps = RecordedSteps()
-        return self.blocks[key].collect(tasks, torch_params, n_steps, steps, seeds, deterministic), steps
+        return self.blocks[key].collect(tasks, torch_params, n_steps, steps, seed, deterministic), steps
 
     def forget(self, key: str) -> None:
         """Close the sampler's envs."""
@@ -237,8 +236,7 @@ def wait_ready(ray: Any, rank: int, ref: Any, timeout: float, startup_timeout: f
 
 
 class RaySampler:
-    """Collects a meta-batch with ``n_workers`` Ray actors, each stepping a block of the tasks balanced by their
-    families' measured step costs (:mod:`sb3_maml.sampling.balance`).
+    """Collects a meta-batch with ``n_workers`` Ray actors, each stepping a contiguous block of the tasks.
 
     The samplers of one process share their actors (see the module documentation): a training sampler and an
     evaluation sampler with ``n_workers`` each hold ``n_workers`` CPUs together.
@@ -260,8 +258,6 @@ class RaySampler:
         ``runtime_env``, ``_temp_dir``).
     :param actor_options: options of the actors (``.options(...)``), over ``{"num_cpus": 1,
         "scheduling_strategy": "SPREAD"}``; samplers with other options have actors of their own.
-    :param costs: what balances the actors' blocks (default: a :class:`~sb3_maml.sampling.balance.StepCosts`
-        by task family, learnt from the collections).
     :raises ImportError: if Ray is not installed.
     :raises RuntimeError: if the actors do not start (nothing it started is left running).
     """
@@ -279,7 +275,6 @@ class RaySampler:
         startup_timeout: float = 300.0,
         init_kwargs: dict[str, Any] | None = None,
         actor_options: dict[str, Any] | None = None,
-        costs: StepCosts | None = None,
     ) -> None:
         check_int("RaySampler: n_workers", n_workers)
         for name, value in (("timeout", timeout), ("startup_timeout", startup_timeout)):
@@ -289,7 +284,6 @@ class RaySampler:
         self._ray = import_ray()
         self.n_workers, self.timeout, self.startup_timeout = int(n_workers), timeout, startup_timeout
         self.max_restarts, self.restarts = max_restarts, 0
-        self.costs = StepCosts() if costs is None else costs
         self._address, self._init_kwargs = address, dict(init_kwargs or {})
         self._options = {**DEFAULT_ACTOR_OPTIONS, **(actor_options or {})}
         self._payload = cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu()))
@@ -372,24 +366,28 @@ class RaySampler:
         assert pool is not None
         self.restarts += pool.start(self.n_workers, self._key, self._payload_ref, self.startup_timeout)
         params_ref = ray.put({k: v.detach().cpu().numpy() for k, v in params.items()})
-        blocks = {rank: share for rank, share in enumerate(self.costs.shares(tasks, self.n_workers)) if share}
-        seeds = task_seeds(seed, len(tasks))
+        blocks = {
+            rank: (int(share[0]), int(share[-1]) + 1)
+            for rank, share in enumerate(np.array_split(np.arange(len(tasks)), self.n_workers))
+            if len(share)
+        }
         pending: dict[Any, tuple[int, float]] = {}  # result ref -> (rank, submitted at)
         failures = dict.fromkeys(blocks, 0)
 
         def submit(rank: int) -> None:
-            share = blocks[rank]
+            first, last = blocks[rank]
             actor = pool.actors[rank]
             assert actor is not None  # started above, or by retry
-            call = ([tasks[i] for i in share], params_ref, share, n_steps, [seeds[i] for i in share], deterministic)
+            call = (list(tasks[first:last]), params_ref, first, n_steps, seed + first, deterministic)
             pending[actor.collect.remote(self._key, self._payload_ref, *call)] = (rank, time.monotonic())
 
         def retry(rank: int, why: str) -> None:
             pool.stop(rank)  # dead already, or hung
             failures[rank] += 1
             if failures[rank] > self.max_restarts:
+                first, last = blocks[rank]
                 raise RuntimeError(
-                    f"sampler actor {rank} failed {failures[rank]} times collecting tasks {blocks[rank]} "
+                    f"sampler actor {rank} failed {failures[rank]} times collecting tasks {first}-{last - 1} "
                     f"(last: {why}); giving up after max_restarts={self.max_restarts}"
                 )
             logger.warning("sampler actor %d %s: replacing it and collecting its tasks again", rank, why)
@@ -422,11 +420,9 @@ class RaySampler:
             for rank in {rank for rank, _ in pending.values()}:
                 pool.stop(rank)
             raise
-        order = sorted(parts)
-        rollouts = Rollouts.gather([parts[rank][0] for rank in order], [blocks[rank] for rank in order])
-        self.costs.record(tasks, rollouts.task_seconds, n_steps)
-        RecordedSteps.gather([parts[rank][1] for rank in order], [blocks[rank] for rank in order]).replay(on_step)
-        return rollouts
+        ordered = [parts[rank] for rank in sorted(parts)]
+        RecordedSteps.concatenate([steps for _, steps in ordered]).replay(on_step)
+        return Rollouts.concatenate([rollouts for rollouts, _ in ordered])
 
     def close(self) -> None:
         """Close this sampler's envs in its actors and release them: the actors no other sampler uses stop, and the

@@ -53,11 +53,11 @@ from typing import IO, Any, cast
 
 import cloudpickle
 import gymnasium as gym
+import numpy as np
 from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_maml.adaptation import Params
-from sb3_maml.sampling.balance import StepCosts
-from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook, task_seeds
+from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.worker import FAILED, HELLO, READY
 from sb3_maml.validation import check_int
 
@@ -129,8 +129,7 @@ def _stop_all(workers: list[_Worker | None], grace: float) -> None:
 
 
 class ProcessSampler:
-    """Collects a meta-batch in ``n_workers`` processes, each stepping a share of the tasks balanced by their
-    families' measured step costs (:mod:`sb3_maml.sampling.balance`).
+    """Collects a meta-batch in ``n_workers`` processes, each stepping a contiguous share of the tasks.
 
     See the module documentation for how the workers start and what happens on faults.
 
@@ -143,8 +142,6 @@ class ProcessSampler:
     :param start_tries: starts tried per worker and call before :class:`SamplerError` is raised.
     :param max_restarts: restarts per worker and call after deaths (mid-collection or while idle) or hangs, before
         :class:`SamplerError` is raised. :attr:`restarts` counts them over the sampler's life.
-    :param costs: what balances the workers' shares (default: a :class:`~sb3_maml.sampling.balance.StepCosts`
-        by task family, learnt from the collections).
     """
 
     parallel = True
@@ -158,7 +155,6 @@ class ProcessSampler:
         start_timeout: float = 300.0,
         start_tries: int = 2,
         max_restarts: int = 3,
-        costs: StepCosts | None = None,
     ) -> None:
         check_int("n_workers", n_workers)
         check_int("start_tries", start_tries)
@@ -169,7 +165,6 @@ class ProcessSampler:
         self._init = (sys.path, cloudpickle.dumps((env_factory, copy.deepcopy(policy).cpu())))
         self.n_workers, self.timeout, self.start_timeout = n_workers, timeout, start_timeout
         self.start_tries, self.max_restarts, self.restarts = start_tries, max_restarts, 0
-        self.costs = StepCosts() if costs is None else costs
         self._workers: list[_Worker | None] = [None] * n_workers
         self._finalizer = weakref.finalize(self, _stop_all, self._workers, 5.0)
 
@@ -187,12 +182,13 @@ class ProcessSampler:
         seed: int = 0,
         deterministic: bool = False,
     ) -> Rollouts:
-        requests, seeds = {}, task_seeds(seed, len(tasks))
-        shares = {rank: share for rank, share in enumerate(self.costs.shares(tasks, self.n_workers)) if share}
-        for rank, share in shares.items():
-            numpy_params = {k: v[share].detach().cpu().numpy() for k, v in params.items()}
-            data = ([tasks[i] for i in share], numpy_params, n_steps, [seeds[i] for i in share], deterministic)
-            requests[rank] = ("collect", data)
+        requests = {}
+        for rank, share in enumerate(np.array_split(np.arange(len(tasks)), self.n_workers)):
+            if len(share):
+                first, last = int(share[0]), int(share[-1]) + 1
+                numpy_params = {k: v[first:last].detach().cpu().numpy() for k, v in params.items()}
+                data = (list(tasks[first:last]), numpy_params, n_steps, seed + first, deterministic)
+                requests[rank] = ("collect", data)
         try:
             results = self._run(requests)
         except BaseException:  # Ctrl-C or a failure: stop the workers mid-request; the next call restarts them
@@ -201,11 +197,9 @@ class ProcessSampler:
                     worker.stop()
                     self._workers[rank] = None
             raise
-        order = sorted(results)
-        rollouts = Rollouts.gather([results[rank][0] for rank in order], [shares[rank] for rank in order])
-        self.costs.record(tasks, rollouts.task_seconds, n_steps)
-        RecordedSteps.gather([results[rank][1] for rank in order], [shares[rank] for rank in order]).replay(on_step)
-        return rollouts
+        parts = [results[rank] for rank in sorted(results)]
+        RecordedSteps.concatenate([steps for _, steps in parts]).replay(on_step)
+        return Rollouts.concatenate([rollouts for rollouts, _ in parts])
 
     def _run(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
         """Send each worker its request (starting it first where needed) and gather the replies."""

@@ -270,7 +270,7 @@ def always_hangs_factory() -> gym.Env:
 
 def test_a_block_that_keeps_failing_gives_a_clear_error_after_max_restarts(with_ray: None) -> None:
     sampler = RaySampler(always_hangs_factory, POLICY, 1, timeout=1.0, max_restarts=1, **QUARTER)
-    with pytest.raises(RuntimeError, match=r"failed 2 times collecting tasks \[0, 1, 2, 3\] .*max_restarts=1"):
+    with pytest.raises(RuntimeError, match=r"failed 2 times collecting tasks 0-3 .*max_restarts=1"):
         collect(sampler, n_steps=5)
     assert sampler.restarts == 1
     sampler.close()

@@ -14,15 +14,11 @@ selects Metaworld's older reward functions (``"v2"``, the default, is recorded i
 The meta-env protocol is in :mod:`ml10_gym.protocol`.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from gymnasium.envs.registration import WrapperSpec, register
 
-from ml10_gym.env import (
-    DEFAULT_EPISODE_STEPS,
-    MAX_EPISODE_STEPS,
-    REWARD_FUNCTION_VERSIONS,
-    ML10MetaEnv,
-    check_episode_limit,
-)
+from ml10_gym.limits import DEFAULT_EPISODE_STEPS, MAX_EPISODE_STEPS, REWARD_FUNCTION_VERSIONS, check_episode_limit
 from ml10_gym.protocol import META_ENV_METHODS, MetaEnv, check_meta_env, missing_meta_env_methods
 from ml10_gym.tasks import (
     ALL_TASKS,
@@ -35,7 +31,21 @@ from ml10_gym.tasks import (
     task_from_metaworld,
 )
 
+if TYPE_CHECKING:
+    from ml10_gym.env import ML10MetaEnv
+
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str) -> Any:
+    """``ML10MetaEnv`` on first use: importing ``ml10_gym`` (to register its ids) loads neither Metaworld nor
+    MuJoCo; making an env does."""
+    if name == "ML10MetaEnv":
+        from ml10_gym.env import ML10MetaEnv
+
+        return ML10MetaEnv
+    raise AttributeError(f"module 'ml10_gym' has no attribute {name!r}")
+
 
 __all__ = [
     "ALL_TASKS",

@@ -6,7 +6,7 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
-from ml10_gym.env import check_episode_limit
+from ml10_gym.limits import check_episode_limit
 
 
 def episode_limit(env: gym.Env) -> int | None:

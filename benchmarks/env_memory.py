@@ -30,7 +30,7 @@ def main():
     batches = int(sys.argv[1])
     # one worker's share of the paper's 20-task meta-batch: 10 tasks, stepped in this process
     model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=1, meta_batch_size=10)
-    theta = adaptation.actor_parameters(model.policy, model._actor_names)
+    theta = adaptation.actor_parameters(model.policy, adaptation.actor_parameter_names(model.policy))
     met = [set() for _ in range(10)]
     for batch in range(batches):
         tasks = model.sample_tasks()

@@ -29,7 +29,7 @@ def main():
     model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=int(sys.argv[1]))
     built = time.perf_counter()
     tasks = model.sample_tasks()
-    theta = adaptation.actor_parameters(model.policy, model._actor_names)
+    theta = adaptation.actor_parameters(model.policy, adaptation.actor_parameter_names(model.policy))
     params = adaptation.batch_parameters(theta, len(tasks))
     times = []
     for _ in range(2):

@@ -3,7 +3,7 @@
     python -m benchmarks.learner [--repeats 3] [--threads 2] [--fisher-subsample 1 5 10]
 
 Collects one meta-batch of the paper's configuration (20 tasks x 10 episodes x 150 steps, two phases; worker
-processes), then times ``MAMLTRPO._outer_step`` on it ``--repeats`` times each way, alternating: with the
+processes), then times ``MAMLTRPO.outer_step`` on it ``--repeats`` times each way, alternating: with the
 forward-mode pass of each Fisher-vector product run by ``torch.func.jvp`` (eager) and replayed from a
 recording (:class:`sb3_maml.maml_trpo.fisher.TangentMap`, the default at this size; its one-time recording is
 printed apart). Both give bitwise the same step (checked here). Also printed: the matrix-product FLOPs of one
@@ -44,17 +44,16 @@ def main() -> None:
     _, callback = model._setup_learn(model.steps_per_iteration, CallbackList([]))
     model.collect_rollouts(model.env, callback, None, model.n_steps)
     model.sampler.close()
-    phases, state = list(model._phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
+    phases, state = list(model.phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
     th.set_num_threads(args.threads)
 
     def outer_step(record: bool, subsample: int = 1) -> tuple[float, th.Tensor]:
         fisher.TRACE_MIN_SAMPLES = 0 if record else 10**12
         model.fisher_subsample = subsample
         model.policy.load_state_dict(state)
-        model._phases = phases
         th.manual_seed(0)  # the conjugate-gradient solver's start
         start = time.perf_counter()
-        model._outer_step()
+        model.outer_step()
         seconds = time.perf_counter() - start
         return seconds, trust_region.flatten([p.detach().clone() for p in model.policy.parameters()])
 
@@ -78,10 +77,17 @@ def main() -> None:
 
     post = phases[-1]
     own = dict(model.policy.named_parameters())
-    like = [own[n] for n in model._actor_names]
+    like = [own[n] for n in model.actor_parameter_names]
     theta = trust_region.flatten([p.detach() for p in like])
     outputs = fisher.AdaptedOutputs(
-        model.policy, model._actor_names, like, model._adapted_names, phases[:-1], post.observations, 0.1, True
+        model.policy,
+        model.actor_parameter_names,
+        like,
+        model.adapted_parameter_names,
+        phases[:-1],
+        post.observations,
+        0.1,
+        True,
     )
     product = fisher.fisher_vector_product(outputs, theta, 1e-5, record=True)
     vector = th.ones_like(theta)

@@ -115,7 +115,7 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
         t = time.perf_counter()
         model.collect_rollouts(model.env, callback, None, model.n_steps)
         sampling.append(time.perf_counter() - t)
-        for phase in model._phases:
+        for phase in model.phases:
             for key in parts:
                 parts[key] += phase.rollouts.seconds.get(key, 0.0)
         t = time.perf_counter()

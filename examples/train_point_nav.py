@@ -10,6 +10,7 @@ import numpy as np
 import torch as th
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.evaluation import adaptation_rollouts
 
 th.set_num_threads(1)
 env = gym.make("MAML-PointNav-v0", max_episode_steps=20)
@@ -28,6 +29,6 @@ model.learn(total_timesteps=15 * model.steps_per_iteration, progress_bar=True)
 eval_env = gym.make("MAML-PointNav-v0", max_episode_steps=20)
 eval_env.reset(seed=1)
 tasks = eval_env.unwrapped.sample_tasks(10)
-(before, after), params = model.adaptation_rollouts(tasks, env=eval_env)
+(before, after), params = adaptation_rollouts(model, tasks, env=eval_env)
 for label, rollouts in (("before adaptation", before), ("after one step", after)):
     print(f"{label}: mean return {np.mean(rollouts.episode_returns):.2f}")

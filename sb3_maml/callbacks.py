@@ -1,5 +1,5 @@
 """Callbacks: MetaEvalCallback (held-out adaptation every few meta-iterations, logged and kept for the figures)
-and the progress bar ``learn(progress_bar=True)`` shows (:func:`with_progress_bar`)."""
+and IterationCheckpoint (crash-safe checkpoints every few meta-iterations, :mod:`sb3_maml.checkpoints`)."""
 
 from __future__ import annotations
 
@@ -8,11 +8,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
-from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback, ProgressBarCallback
-from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.checkpoints import checkpoint_path, save_atomically, write_json_atomic
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation, evaluation_sampler, single_env
 from sb3_maml.sampling import Sampler
 from sb3_maml.validation import check_int
@@ -94,10 +93,10 @@ class MetaEvalCallback(BaseCallback):
         if self._eval_env is None:
             self._eval_env = single_env(self.eval_env_spec)
         if self._sampler is None and not isinstance(self._eval_env, VecEnv):
-            self._sampler = evaluation_sampler(cast("MAMLTRPO", self.model), self._eval_env)
+            self._sampler = evaluation_sampler(meta_model(self), self._eval_env)
 
     def _on_rollout_start(self) -> None:
-        iteration = self.model._n_updates
+        iteration = meta_model(self).iterations_done
         if iteration % self.eval_freq == 0 and iteration != self._last_evaluated:
             self.evaluate(record=True)
 
@@ -105,7 +104,7 @@ class MetaEvalCallback(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
-        if self.model._n_updates != self._last_evaluated:
+        if meta_model(self).iterations_done != self._last_evaluated:
             self.evaluate(record=False)  # the last dump is past: history only
         if self._sampler is not None:  # a later learn builds another
             self._sampler.close()
@@ -114,9 +113,9 @@ class MetaEvalCallback(BaseCallback):
     def evaluate(self, record: bool = True) -> AdaptationResult:
         """Run one evaluation now, append it to the history, and log it if ``record``."""
         assert self._eval_env is not None
-        iteration = self.model._n_updates
+        iteration = meta_model(self).iterations_done
         result = evaluate_adaptation(
-            cast("MAMLTRPO", self.model),
+            meta_model(self),
             self._eval_env,
             self.adaptation_steps,
             self.episodes_per_step,
@@ -152,30 +151,43 @@ class MetaEvalCallback(BaseCallback):
         return result
 
 
-class MetaProgressBarCallback(ProgressBarCallback):
-    """SB3's progress bar, counting the env steps each sampler step reports (``n_envs`` in the callback's locals:
-    the tasks stepped together), and closed by :meth:`close` when ``learn`` ends early (an exception, Ctrl-C), so
-    that no display is left open at interpreter exit."""
+class IterationCheckpoint(BaseCallback):
+    """Save an atomic checkpoint every ``every`` meta-iterations (after the outer step) and at the end.
+
+    :param directory: where ``maml_<iteration>_iterations.zip`` files go.
+    :param every: iterations between checkpoints.
+    :param keep: how many of the newest checkpoints to keep (older ones are deleted); 0 keeps all.
+    """
+
+    def __init__(self, directory: str | Path, every: int = 10, keep: int = 0, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if every < 1 or keep < 0:
+            raise ValueError(f"every must be >= 1 and keep >= 0, got {every} and {keep}")
+        self.directory, self.every, self.keep = Path(directory), every, keep
+        self._saved_at: int | None = None
+
+    def _on_rollout_start(self) -> None:
+        iteration = meta_model(self).iterations_done
+        if iteration and iteration % self.every == 0:
+            self.save(iteration)
 
     def _on_step(self) -> bool:
-        self.pbar.update(self.locals["n_envs"])
         return True
 
     def _on_training_end(self) -> None:
-        self.close()
+        self.save(meta_model(self).iterations_done)
 
-    def close(self) -> None:
-        """Close the bar if it is open (idempotent)."""
-        pbar = getattr(self, "pbar", None)
-        if pbar is not None:
-            pbar.refresh()
-            pbar.close()
-            del self.pbar
+    def save(self, iteration: int) -> None:
+        if iteration == self._saved_at:
+            return
+        save_atomically(self.model, checkpoint_path(self.directory, iteration))
+        self._saved_at = iteration
+        if self.keep:
+            old = sorted(self.directory.glob("maml_*_iterations.zip"))[: -self.keep]
+            for path in old:
+                path.unlink()
 
 
-def with_progress_bar(callback: MaybeCallback, bar: MetaProgressBarCallback) -> list[BaseCallback]:
-    """``callback`` (None, a callback, a function or a list of them) as a list of callbacks, ``bar`` last: what
-    ``learn(progress_bar=True)`` hands SB3 instead of its own bar (which would count the training env's
-    ``num_envs`` per sampler step, not the tasks stepped)."""
-    given = callback if isinstance(callback, list) else [] if callback is None else [callback]
-    return [*(c if isinstance(c, BaseCallback) else ConvertCallback(c) for c in given), bar]
+def meta_model(callback: BaseCallback) -> MAMLTRPO:
+    """The model a callback of this module is attached to: a :class:`~sb3_maml.MAMLTRPO`."""
+    return cast("MAMLTRPO", callback.model)

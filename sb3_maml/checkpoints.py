@@ -22,14 +22,11 @@ import tempfile
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar, cast
+from typing import Any, TypeVar
 
 from stable_baselines3.common import logger as sb3_logger
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, TensorBoardOutputFormat, configure
-
-if TYPE_CHECKING:
-    from sb3_maml.maml_trpo import MAMLTRPO
 
 logger = logging.getLogger(__name__)
 
@@ -65,7 +62,7 @@ def replace_atomically(path: Path, write: Callable[[str], None]) -> None:
     _fsync(path.parent)  # the rename itself reaches the disk
 
 
-def save_atomically(model: MAMLTRPO, path: Path) -> None:
+def save_atomically(model: BaseAlgorithm, path: Path) -> None:
     """Save ``model`` to ``path`` atomically (:func:`replace_atomically`)."""
     replace_atomically(path, model.save)
 
@@ -121,43 +118,6 @@ def newest_checkpoint(directory: Path) -> Path:
     if not found:
         raise FileNotFoundError(f"no checkpoint (maml_*_iterations.zip) in {directory}: nothing to resume")
     return found[-1][1]
-
-
-class IterationCheckpoint(BaseCallback):
-    """Save an atomic checkpoint every ``every`` meta-iterations (after the outer step) and at the end.
-
-    :param directory: where ``maml_<iteration>_iterations.zip`` files go.
-    :param every: iterations between checkpoints.
-    :param keep: how many of the newest checkpoints to keep (older ones are deleted); 0 keeps all.
-    """
-
-    def __init__(self, directory: str | Path, every: int = 10, keep: int = 0, verbose: int = 0) -> None:
-        super().__init__(verbose)
-        if every < 1 or keep < 0:
-            raise ValueError(f"every must be >= 1 and keep >= 0, got {every} and {keep}")
-        self.directory, self.every, self.keep = Path(directory), every, keep
-        self._saved_at: int | None = None
-
-    def _on_rollout_start(self) -> None:
-        iteration = self.model._n_updates
-        if iteration and iteration % self.every == 0:
-            self.save(iteration)
-
-    def _on_step(self) -> bool:
-        return True
-
-    def _on_training_end(self) -> None:
-        self.save(self.model._n_updates)
-
-    def save(self, iteration: int) -> None:
-        if iteration == self._saved_at:
-            return
-        save_atomically(cast("MAMLTRPO", self.model), checkpoint_path(self.directory, iteration))
-        self._saved_at = iteration
-        if self.keep:
-            old = sorted(self.directory.glob("maml_*_iterations.zip"))[: -self.keep]
-            for path in old:
-                path.unlink()
 
 
 class ResumedCSVOutputFormat(CSVOutputFormat):

@@ -34,7 +34,6 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.global_state import preserved_global_rngs
 from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
@@ -235,7 +234,7 @@ def evaluation_seed(model: MAMLTRPO, seed: int | None, arm: str = "model") -> in
     :meth:`TaskStream.evaluation_seed <sb3_maml.task_stream.TaskStream.evaluation_seed>`): a stream of its own,
     deterministic for a given model and saved with it, so that evaluating changes no training, and the n-th
     evaluation of the model and the n-th of its untrained baseline get the same tasks and seeds."""
-    return model._task_stream.evaluation_seed(arm) if seed is None else seed
+    return model.evaluation_seed(arm) if seed is None else seed
 
 
 def adaptation_columns(
@@ -280,7 +279,7 @@ def _ours_columns(
     deterministic: bool,
     mean_action_steps: int | None,
 ) -> Columns:
-    params = model._initial_params(len(tasks))
+    params = model.initial_parameters(len(tasks))
     last = model.reported_steps if num_steps is None else num_steps
     columns = Columns([], [], None if mean_action_steps is None else [])
     sampled: Rollouts | None = None
@@ -304,8 +303,9 @@ def _ours_columns(
 
 
 def adapted_policy(model: MAMLTRPO, params: Params, task_index: int = 0) -> ActorCriticPolicy:
-    """A copy of ``model``'s policy with one task's adapted ``params``: ``predict`` works on it as usual."""
-    return adaptation.adapted_policy(model.policy, {name: p[task_index] for name, p in params.items()})
+    """A copy of ``model``'s policy with one task's adapted ``params``: :meth:`MAMLTRPO.adapted_policy
+    <sb3_maml.MAMLTRPO.adapted_policy>`."""
+    return model.adapted_policy(params, task_index)
 
 
 def evaluate_adaptation(
@@ -447,7 +447,7 @@ def untrained_model(model: MAMLTRPO, init_seed: int | None = None, keep_value_ne
         clone.seed = init_seed
         clone._setup_model()  # a new policy of the same architecture, from init_seed
     if keep_value_network:
-        actor = set(model._actor_names)
+        actor = set(model.actor_parameter_names)
         trained = dict(model.policy.named_parameters())
         with th.no_grad():
             for name, param in clone.policy.named_parameters():

@@ -22,9 +22,8 @@ from stable_baselines3.common.callbacks import CallbackList
 from ml10_gym import TEST_TASKS, check_episode_limit
 from ml10_gym.tasks import check_family
 from sb3_maml.baselines import Baseline
-from sb3_maml.callbacks import MetaEvalCallback
+from sb3_maml.callbacks import IterationCheckpoint, MetaEvalCallback
 from sb3_maml.checkpoints import (
-    IterationCheckpoint,
     newest_checkpoint,
     run_logger,
     save_atomically,
@@ -252,7 +251,7 @@ def train(
         checkpoint = newest_checkpoint(out / "checkpoints")
         model = MAMLTRPO.load(checkpoint, env=env)
         sampling.apply(model)
-        done = model._n_updates
+        done = model.iterations_done
         history = truncated_history(history_path, done)
         model.set_logger(run_logger(out, iteration=done, purge_step=model.num_timesteps + 1))
         record_resume(out / "config.json")

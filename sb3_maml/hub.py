@@ -25,7 +25,8 @@ from typing import Any
 
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.maml_trpo import MAMLTRPO
-from sb3_maml.reporting.report import RunLogs, final_success
+from sb3_maml.reporting.report import final_success
+from sb3_maml.reporting.run_logs import RunLogs
 
 logger = logging.getLogger(__name__)
 
@@ -147,7 +148,7 @@ def package(model: MAMLTRPO, run_dir: str | Path, repo_dir: str | Path, repo_id:
     """
     run, repo = Path(run_dir), Path(repo_dir)
     # The model's own counts: it may be a checkpoint of a run that went on.
-    results = hub_results(run) | {"iterations": model._n_updates, "env_steps": model.num_timesteps}
+    results = hub_results(run) | {"iterations": model.iterations_done, "env_steps": model.num_timesteps}
     repo.mkdir(parents=True, exist_ok=True)
     model.save(repo / MODEL_FILE)
     config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}

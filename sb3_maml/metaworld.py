@@ -60,7 +60,7 @@ class MetaWorldAgent:
 
     def _current_params(self, n_envs: int) -> Params:
         if self._params is None or next(iter(self._params.values())).shape[0] != n_envs:
-            theta = adaptation.actor_parameters(self.model.policy, self.model._actor_names)
+            theta = adaptation.actor_parameters(self.model.policy, self.model.actor_parameter_names)
             self._params = adaptation.batch_parameters(theta, n_envs)
         return self._params
 

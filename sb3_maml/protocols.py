@@ -108,7 +108,7 @@ def metaworld_plus_rollouts(
     """
     sampler = VecEnvSampler(vec_env, model.policy)
     limit = episode_limit(vec_env)
-    params = model._initial_params(len(tasks))
+    params = model.initial_parameters(len(tasks))
     columns = Columns([], [], [] if mean_action_episodes or deterministic else None)
     for step in range(num_steps + 1):
         reset_seed = phase_seed(seed, step) + EVALUATION_SEED_OFFSET

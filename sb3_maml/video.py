@@ -7,7 +7,7 @@ With a trained ``model`` (the ``video`` extra and a GL backend)::
 Each panel is one episode of the task, rendered offscreen (see :mod:`ml10_gym.rendering` for the GL
 backend), under a caption with the family, the number of inner steps k, the episode's return, whether it
 succeeded and at which step it first did. The adaptation itself runs through the model's public API
-(:meth:`~sb3_maml.MAMLTRPO.adaptation_rollouts`, as in evaluation); each rendered episode then gets an env
+(:func:`~sb3_maml.evaluation.adaptation_rollouts`, as in evaluation); each rendered episode then gets an env
 of its own, made, run and closed, because several rendering Metaworld envs in one process can corrupt each
 other's frames (Metaworld #448). Encoding needs the ``video`` extra (moviepy, which brings imageio-ffmpeg
 and its own ffmpeg binary; Pillow for the captions and the gif).
@@ -30,6 +30,7 @@ from stable_baselines3.common.policies import BasePolicy
 from ml10_gym import TEST_TASKS, get_task
 from ml10_gym.rendering import ensure_gl_backend
 from ml10_gym.tasks import GOALS_PER_FAMILY, check_family
+from sb3_maml.evaluation import adaptation_rollouts
 
 logger = logging.getLogger(__name__)
 
@@ -243,7 +244,7 @@ def adaptation_video(
     task = get_task(family, task_index, benchmark_seed)
     adapt_env = gym.make(f"ML10-{family}-v0", max_episode_steps=max_episode_steps)
     try:
-        _, params = model.adaptation_rollouts([task], env=adapt_env, num_steps=steps, seed=seed)
+        _, params = adaptation_rollouts(model, [task], env=adapt_env, num_steps=steps, seed=seed)
     finally:
         adapt_env.close()
     policies = [(0, model.policy), (steps, model.adapted_policy(params, task_index=0))]

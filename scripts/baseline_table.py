@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_maml.experiment import CONFIGS
-from sb3_maml.reporting.report import RunLogs
+from sb3_maml.reporting.run_logs import RunLogs
 
 NOT_AN_ARM = {"iterations", "preset", "video_families", "eval_freq", "eval_tasks", "eval_episodes", "checkpoint_freq"}
 """Configuration fields that do not make runs different arms (budget, bookkeeping, evaluation schedule)."""

@@ -1,13 +1,19 @@
-"""What importing the packages loads: sb3_maml and ml10_gym load neither Metaworld nor MuJoCo until an ML10 env is
-made, so a user of PointNav or of their own meta-env pays for neither."""
+"""The packages' layers: what importing them loads (neither Metaworld nor MuJoCo until an ML10 env is made, so a
+user of PointNav or of their own meta-env pays for neither), and the import contract of setup.cfg (import-linter),
+which holds and breaks when an import points upward."""
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 HEAVY = ("metaworld", "mujoco")
 
@@ -42,3 +48,36 @@ def test_the_packages_and_a_non_ml10_run_load_neither_metaworld_nor_mujoco(code:
 def test_an_ml10_id_given_as_a_string_still_makes_its_env_and_loads_metaworld_then() -> None:
     code = "import ml10_gym\nfrom sb3_maml import MAMLTRPO\nMAMLTRPO('MlpPolicy', 'ML10-door-close-v0', n_workers=1)"
     assert loaded_after(code + "\nassert ml10_gym.ML10MetaEnv.__name__ == 'ML10MetaEnv'") == list(HEAVY)
+
+
+def lint_imports(cwd: Path) -> subprocess.CompletedProcess[str]:
+    """import-linter's ``lint-imports`` on the contract in ``cwd``'s setup.cfg, the packages found from ``cwd``."""
+    command = [str(Path(sys.executable).with_name("lint-imports")), "--no-cache"]
+    environment = {**os.environ, "PYTHONPATH": str(cwd)}
+    return subprocess.run(command, cwd=cwd, env=environment, capture_output=True, text=True)
+
+
+def test_the_import_contract_holds_layers_point_down_and_ml10_gym_stands_alone() -> None:
+    result = lint_imports(ROOT)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "3 kept, 0 broken" in result.stdout
+
+
+@pytest.mark.parametrize(
+    "module, upward",
+    [
+        ("sb3_maml/maml_trpo/trust_region.py", "from sb3_maml import experiment"),  # the algorithm reaching the app
+        ("sb3_maml/sampling/base.py", "from sb3_maml.maml_trpo import MAMLTRPO"),  # a part reaching the algorithm
+        ("ml10_gym/pool.py", "import sb3_maml"),  # the env suite reaching the algorithm's package
+    ],
+)
+def test_an_import_that_points_upward_breaks_the_contract(tmp_path: Path, module: str, upward: str) -> None:
+    ignore = shutil.ignore_patterns("__pycache__", "data")
+    for package in ("sb3_maml", "ml10_gym"):
+        shutil.copytree(ROOT / package, tmp_path / package, ignore=ignore)
+    shutil.copy(ROOT / "setup.cfg", tmp_path)
+    with open(tmp_path / module, "a") as f:
+        f.write(f"\n{upward}  # noqa\n")
+    result = lint_imports(tmp_path)
+    assert result.returncode != 0
+    assert "BROKEN" in result.stdout

@@ -20,10 +20,9 @@ from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maml import adaptation, evaluation
+from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.callbacks import MetaProgressBarCallback, with_progress_bar
 from sb3_maml.checkpoints import load_intact
 from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached, torch_threads
 from sb3_maml.maml_trpo.hyperparameters import (
@@ -34,6 +33,7 @@ from sb3_maml.maml_trpo.hyperparameters import (
 )
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy
+from sb3_maml.maml_trpo.progress import MetaProgressBarCallback, with_progress_bar
 from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
 from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores
 from sb3_maml.task_stream import TaskStream
@@ -317,7 +317,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
             callback.on_rollout_start()
             if phase == 0:  # after the callbacks, so that a checkpoint saved there precedes every draw
                 tasks = self.sample_tasks()
-                params = self._initial_params(len(tasks))
+                params = self.initial_parameters(len(tasks))
             try:
                 rollouts = self.sampler.collect(
                     tasks, params, n_rollout_steps, self._step_hook(callback), self._task_stream.phase_seed()
@@ -369,12 +369,33 @@ class MAMLTRPO(OnPolicyAlgorithm):
             learned sizes (steps past the trained ones use the last step's).
         :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`."""
         if params is None:
-            params = self._initial_params(rollouts.n_tasks)
+            params = self.initial_parameters(rollouts.n_tasks)
         return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts), step), params)
 
-    def _initial_params(self, n_tasks: int) -> Params:
+    def initial_parameters(self, n_tasks: int) -> Params:
         """The policy's current actor parameters, batched over ``n_tasks`` tasks (what each task adapts from)."""
         return adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), n_tasks)
+
+    @property
+    def actor_parameter_names(self) -> tuple[str, ...]:
+        """The policy's actor parameters (what the inner and outer steps move), in the policy's order."""
+        return tuple(self._actor_names)
+
+    @property
+    def adapted_parameter_names(self) -> tuple[str, ...]:
+        """The actor parameters the inner step adapts (all of them, ``log_std`` aside with ``adapt_log_std=False``)."""
+        return tuple(self._adapted_names)
+
+    @property
+    def iterations_done(self) -> int:
+        """Meta-iterations completed (outer steps taken, accepted or not)."""
+        return int(self._n_updates)
+
+    def evaluation_seed(self, arm: str = "model") -> int:
+        """The next evaluation seed of ``arm`` (``"model"`` or ``"untrained_baseline"``), from a stream of the model's
+        own (:meth:`TaskStream.evaluation_seed <sb3_maml.task_stream.TaskStream.evaluation_seed>`): evaluating
+        changes no training."""
+        return self._task_stream.evaluation_seed(arm)
 
     def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
         """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
@@ -399,14 +420,23 @@ class MAMLTRPO(OnPolicyAlgorithm):
         seed: int | None = None,
         deterministic: bool = False,
     ) -> tuple[list[Rollouts], Params]:
-        """Adapt to ``tasks`` as in training, without training (:func:`sb3_maml.evaluation.adaptation_rollouts`).
+        """Deprecated: :func:`sb3_maml.evaluation.adaptation_rollouts` ``(model, tasks, ...)``, which this calls.
 
-        :return: the rollouts before adaptation and after each step, and the final adapted parameters."""
+        Evaluation is a layer above the algorithm (as SB3's ``evaluate_policy``); this alias stays for one release.
+        """
+        warnings.warn(
+            "MAMLTRPO.adaptation_rollouts is deprecated: use sb3_maml.evaluation.adaptation_rollouts(model, ...)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        from sb3_maml import evaluation  # the one import of a layer above: the deprecated alias (setup.cfg)
+
         return evaluation.adaptation_rollouts(self, tasks, env, num_steps, n_steps, seed, deterministic)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
-        """A copy of the policy with one task's adapted parameters: :func:`sb3_maml.evaluation.adapted_policy`."""
-        return evaluation.adapted_policy(self, params, task_index)
+        """A copy of the policy with one task's adapted ``params`` (batched over tasks, as :meth:`adapt` gives them):
+        ``predict`` works on it as usual."""
+        return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
 
     def train(self) -> None:
         """The outer TRPO step on the post-adaptation data, then the value-network fit."""
@@ -417,7 +447,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         # Sampler workers wait during the outer step: the learner may use their cores.
         threads = usable_cores() if self.sampler.parallel else th.get_num_threads()
         with torch_threads(threads):
-            accepted, steps, improvement, new_kl = self._outer_step()
+            accepted, steps, improvement, new_kl = self.outer_step()
         value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
         self._n_updates += 1
         self.logger.record("train/kl", new_kl)
@@ -437,8 +467,15 @@ class MAMLTRPO(OnPolicyAlgorithm):
         self.logger.record("time/optimize_s", time.perf_counter() - start)
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
 
-    def _outer_step(self) -> tuple[bool, int, float, float]:
-        """The trust-region step; returns (accepted, candidates tried, surrogate improvement, KL)."""
+    @property
+    def phases(self) -> tuple[PhaseBatch, ...]:
+        """The meta-batch collected last, one :class:`~sb3_maml.advantages.PhaseBatch` per phase (before adaptation,
+        then after each inner step): what :meth:`train` steps on, and frees."""
+        return tuple(self._phases)
+
+    def outer_step(self) -> tuple[bool, int, float, float]:
+        """The trust-region step on :attr:`phases` (what :meth:`train` takes before fitting the value network);
+        returns (accepted, candidates tried, surrogate improvement, KL)."""
         result = trpo_outer_step(
             self.policy,
             self._actor_names,
@@ -513,7 +550,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return self
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
-        """SB3's, with :class:`~sb3_maml.callbacks.MetaProgressBarCallback` as the progress bar."""
+        """SB3's, with :class:`~sb3_maml.maml_trpo.progress.MetaProgressBarCallback` as the progress bar."""
         if progress_bar:
             self._progress_bar = MetaProgressBarCallback()
             callback = with_progress_bar(callback, self._progress_bar)

@@ -13,12 +13,10 @@ Every file is optional: :func:`make_report` draws what the files present allow, 
 
 from __future__ import annotations
 
-import csv
 import importlib.util
 import itertools
 import json
 import logging
-from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -28,9 +26,9 @@ import numpy as np
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
-from sb3_maml.maml_trpo.hyperparameters import reported_steps
 from sb3_maml.provenance import provenance
 from sb3_maml.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
+from sb3_maml.reporting.run_logs import RunLogs
 
 logger = logging.getLogger(__name__)
 
@@ -50,59 +48,6 @@ def paper_results() -> dict[str, Any]:
     """The paper's numbers, shipped with the package, with their source."""
     text = resources.files("sb3_maml.reporting").joinpath("data/paper_results.json").read_text()
     return dict(json.loads(text))
-
-
-@dataclass
-class RunLogs:
-    """What a run directory holds; missing files are empty."""
-
-    directory: Path
-    config: dict[str, Any] = field(default_factory=dict)
-    progress: list[dict[str, str]] = field(default_factory=list)
-    history: list[dict[str, Any]] = field(default_factory=list)
-    final: dict[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def read(cls, directory: Path) -> RunLogs:
-        if not directory.is_dir():
-            raise FileNotFoundError(f"no run directory at {directory}")
-        logs = cls(directory)
-        if (directory / "config.json").is_file():
-            logs.config = json.loads((directory / "config.json").read_text())
-        if (directory / "progress.csv").is_file():
-            with open(directory / "progress.csv", newline="") as f:
-                logs.progress = list(csv.DictReader(f))
-        if (directory / "eval_history.json").is_file():
-            logs.history = json.loads((directory / "eval_history.json").read_text())
-        if (directory / "final_evaluation.json").is_file():
-            logs.final = json.loads((directory / "final_evaluation.json").read_text())
-        if not (logs.progress or logs.history or logs.final):
-            raise FileNotFoundError(
-                f"{directory} holds no progress.csv, eval_history.json or final_evaluation.json: nothing to plot"
-            )
-        return logs
-
-    def result(self, split: str, who: str) -> AdaptationResult | None:
-        data = self.final.get(split, {}).get(who)
-        return AdaptationResult.from_dict(data) if data else None
-
-    def recorded(self, split: str, who: str, key: str) -> np.ndarray | None:
-        """The final evaluation's (n_tasks, K + 1) array ``key`` (one of :data:`EXPLORATION`), ``None`` if it
-        was not recorded."""
-        values = (self.final.get(split, {}).get(who) or {}).get(key)
-        return None if values is None else np.asarray(values, dtype=np.float64)
-
-    def recorded_by_family(self, split: str, who: str, key: str) -> dict[str, list[float]] | None:
-        """Per family, the final evaluation's ``key`` (one of :data:`EXPLORATION`) after 0..K steps, as its
-        ``by_family`` entries hold it; ``None`` if a family lacks it."""
-        table = (self.final.get(split, {}).get(who) or {}).get("by_family") or {}
-        if not table or any(values.get(key) is None for values in table.values()):
-            return None
-        return {family: [float(v) for v in values[key]] for family, values in table.items()}
-
-    @property
-    def inner_steps(self) -> int:
-        return reported_steps(int(self.config.get("config", {}).get("num_inner_steps", 1)))
 
 
 def _percent_by_family(result: AdaptationResult, column: int) -> dict[str, float]:

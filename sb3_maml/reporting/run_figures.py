@@ -22,7 +22,7 @@ from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.reporting import figures
 
 if TYPE_CHECKING:
-    from sb3_maml.reporting.report import RunLogs
+    from sb3_maml.reporting.run_logs import RunLogs
 
 
 @dataclass(frozen=True)

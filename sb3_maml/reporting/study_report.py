@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 
 from sb3_maml.checkpoints import write_json_atomic
-from sb3_maml.reporting.report import EXPLORATION, TRAIN_SMOOTHING, RunLogs, paper_results
+from sb3_maml.reporting.report import EXPLORATION, TRAIN_SMOOTHING, paper_results
+from sb3_maml.reporting.run_logs import RunLogs
 from sb3_maml.reporting.statistics import (
     CONFIDENCE,
     DEFAULT_REPS,

@@ -40,7 +40,7 @@ import numpy as np
 
 ALGO = "maml_trpo"
 CONFIG = Path(__file__).with_name("maml_trpo.yml")
-"""The zoo configuration shipped with the package (also ``hyperparams/maml_trpo.yml`` in a clone)."""
+"""The zoo configuration, shipped with the package: the one copy."""
 
 TESTED = "2.9."
 """The rl_zoo3 minor version this launcher was written against."""
@@ -178,6 +178,7 @@ class _Adaptation:
         import gymnasium as gym
 
         from sb3_maml import MAMLTRPO
+        from sb3_maml.evaluation import adaptation_rollouts
         from sb3_maml.experiment import Sampling
 
         model = MAMLTRPO.load(path, device=device)
@@ -188,7 +189,7 @@ class _Adaptation:
             return AdaptedAgent([model.policy] * len(self.tasks))
         adapt_env = gym.make(self.env_id, **self.env_kwargs)
         try:
-            _, params = model.adaptation_rollouts(self.tasks, env=adapt_env, num_steps=steps, seed=self.seed)
+            _, params = adaptation_rollouts(model, self.tasks, env=adapt_env, num_steps=steps, seed=self.seed)
         finally:
             adapt_env.close()
         logger.info(

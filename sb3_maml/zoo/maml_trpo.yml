@@ -17,6 +17,7 @@ ML10-train-v0:
   adapt_log_std: true
   first_order: false
   target_kl: 0.01
+  fisher_subsample: 1
   baseline: value
   gamma: 0.99
   gae_lambda: 1.0

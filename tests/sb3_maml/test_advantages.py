@@ -103,7 +103,7 @@ def test_value_baseline_uses_the_policys_current_value_network(model: MAMLTRPO) 
     np.testing.assert_allclose(batch.advantages.numpy(), hand_returns(data.rewards, 0.9) - 2.5, rtol=1e-5, atol=1e-5)
     with th.no_grad():
         for name, param in model.policy.named_parameters():
-            if name in model._actor_names:
+            if name in model.actor_parameter_names:
                 param.add_(1.0)  # the actor does not enter the baseline
     again = make_phase_batch(data, model.policy, "value", 0.9, 1.0, normalize_advantage=False)
     assert th.equal(again.advantages, batch.advantages)

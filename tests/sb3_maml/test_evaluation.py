@@ -65,7 +65,7 @@ def test_deterministic_columns_act_with_the_mean_while_the_steps_adapt_on_sample
     for name, value in params.items():  # the same sampled data, hence the same adapted parameters
         assert th.equal(greedy_params[name], value), name
     assert len(greedy) == 3
-    initial = adaptation.batch_parameters(adaptation.actor_parameters(trained.policy, trained._actor_names), 3)
+    initial = trained.initial_parameters(3)
     one_step = trained.adapt(sampled[0], initial)
     for phase, acting in ((greedy[0], initial), (greedy[1], one_step), (greedy[2], params)):
         obs = th.as_tensor(phase.observations)
@@ -109,7 +109,7 @@ def test_untrained_baseline_differs_from_maml_only_in_the_actors_initialisation_
     trained = trained_with_value_net
     baseline = untrained_model(trained)
     fresh = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="value", **TINY)
-    actor = set(trained._actor_names)
+    actor = set(trained.actor_parameter_names)
     for key, value in baseline.policy.state_dict().items():
         expected = fresh.policy if key in actor else trained.policy  # actor: initialisation; critic: trained
         assert th.equal(value, expected.state_dict()[key]), key
@@ -286,3 +286,16 @@ def test_a_task_stream_saved_before_evaluation_seeds_existed_loads_with_them_fro
     assert loaded.evaluation_seed("untrained_baseline") == TaskStream(4).evaluation_seed("untrained_baseline")
     with pytest.raises(ValueError, match="arm must be one of 'model', 'untrained_baseline', got 'maml'"):
         loaded.evaluation_seed("maml")
+
+
+def test_the_deprecated_adaptation_rollouts_method_warns_and_gives_what_the_function_gives() -> None:
+    from sb3_maml.evaluation import adaptation_rollouts
+
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    tasks = model.sample_tasks(2)
+    with pytest.warns(DeprecationWarning, match=r"sb3_maml\.evaluation\.adaptation_rollouts\(model"):
+        (_, old_after), old_params = model.adaptation_rollouts(tasks, seed=3)
+    (_, after), params = adaptation_rollouts(model, tasks, seed=3)
+    np.testing.assert_array_equal(old_after.actions, after.actions)
+    for name, value in params.items():
+        assert th.equal(old_params[name], value)

@@ -11,6 +11,7 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.evaluation import adaptation_rollouts
 from sb3_maml.maml_trpo import fisher, outer_step, trust_region
 from tests.sb3_maml.conftest import TINY, point_nav
 from tests.sb3_maml.test_fisher import setup_problem
@@ -99,24 +100,32 @@ def test_the_learned_step_sizes_are_what_adapt_uses() -> None:
     model = learned()
     model.learn(2 * model.steps_per_iteration)
     assert model.log_inner_lr is not None
-    rollouts, _ = model.adaptation_rollouts(model.sample_tasks(2), num_steps=0, seed=5)
-    params = model._initial_params(2)
+    rollouts, _ = adaptation_rollouts(model, model.sample_tasks(2), num_steps=0, seed=5)
+    params = model.initial_parameters(2)
     phase = model._phase_batch(rollouts[0])
     expected, _ = adaptation.adapt_parameters(
-        model.policy, params, [phase], model.inner_lr, False, model._adapted_names, model.log_inner_lr.exp().log()
+        model.policy,
+        params,
+        [phase],
+        model.inner_lr,
+        False,
+        model.adapted_parameter_names,
+        model.log_inner_lr.exp().log(),
     )
     adapted = model.adapt(rollouts[0], params)
-    for name in model._adapted_names:
+    for name in model.adapted_parameter_names:
         th.testing.assert_close(adapted[name], expected[name])
-    fixed, _ = adaptation.adapt_parameters(model.policy, params, [phase], model.inner_lr, False, model._adapted_names)
-    assert not all(th.allclose(adapted[name], fixed[name]) for name in model._adapted_names)
+    fixed, _ = adaptation.adapt_parameters(
+        model.policy, params, [phase], model.inner_lr, False, model.adapted_parameter_names
+    )
+    assert not all(th.allclose(adapted[name], fixed[name]) for name in model.adapted_parameter_names)
 
 
 def test_fixed_step_sizes_are_not_saved_as_a_variable() -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), **TINY)  # type: ignore[arg-type]
     assert model.log_inner_lr is None
     assert model._get_torch_save_params()[1] == []
-    assert model.inner_step_sizes == [dict.fromkeys(model._adapted_names, 0.1)]
+    assert model.inner_step_sizes == [dict.fromkeys(model.adapted_parameter_names, 0.1)]
 
 
 def test_set_parameters_from_a_saved_file_restores_the_learned_step_sizes(tmp_path: Path) -> None:
@@ -136,7 +145,7 @@ def test_set_parameters_from_a_saved_file_restores_the_learned_step_sizes(tmp_pa
 def test_the_multi_task_control_is_evaluated_and_filmed_after_one_step_by_default() -> None:
     control = MAMLTRPO("MlpPolicy", point_nav(), **{**TINY, "num_inner_steps": 0})  # type: ignore[arg-type]
     assert control.reported_steps == 1 and learned(num_inner_steps=2).reported_steps == 2
-    rollouts, _ = control.adaptation_rollouts(control.sample_tasks(2), seed=0)
+    rollouts, _ = adaptation_rollouts(control, control.sample_tasks(2), seed=0)
     assert len(rollouts) == 2  # before, and after one step
 
 

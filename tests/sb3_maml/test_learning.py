@@ -7,6 +7,7 @@ import pytest
 from scipy.optimize import minimize
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.evaluation import adaptation_rollouts
 from tests.sb3_maml.conftest import point_nav
 
 HORIZON = 20
@@ -43,7 +44,7 @@ def test_point_navigation_adapts_in_one_step() -> None:
     eval_env = point_nav(HORIZON)
     eval_env.reset(seed=123)
     tasks = eval_env.unwrapped.sample_tasks(40)
-    (before, after), _ = model.adaptation_rollouts(tasks, env=eval_env)
+    (before, after), _ = adaptation_rollouts(model, tasks, env=eval_env)
     pre, post = mean_return(before), mean_return(after)
     agnostic = best_task_agnostic_return(np.asarray(tasks))
     print(f"pre-adaptation {pre:.2f}, post-adaptation {post:.2f}, best task-agnostic bound {agnostic:.2f}")

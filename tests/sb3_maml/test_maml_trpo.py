@@ -114,8 +114,8 @@ def run_one_iteration(model: MAMLTRPO) -> None:
 def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> None:
     model = tiny_model(target_kl=0.02)
     run_one_iteration(model)
-    phases = list(model._phases)
-    names = model._actor_names
+    phases = list(model.phases)
+    names = model.actor_parameter_names
 
     def surrogate_and_kl(params: dict[str, th.Tensor], old: Any, old_log_prob: th.Tensor) -> tuple[float, float]:
         batched = adaptation.batch_parameters(params, 4)
@@ -175,7 +175,7 @@ def test_policy_holds_no_graph_after_train() -> None:
     assert all(p.grad is None or not p.grad.requires_grad for p in model.policy.parameters())
     copy.deepcopy(model.policy)
     pickle.dumps(model.policy)
-    assert model._phases == []
+    assert model.phases == ()
 
 
 def test_two_runs_with_one_seed_are_identical() -> None:
@@ -266,7 +266,7 @@ def test_checkpoints_progress_bar_and_logs(tmp_path: Path) -> None:
 def test_logged_returns_are_the_episodes_own() -> None:
     model = tiny_model()
     run_one_iteration(model)
-    phase = model._phases[0]
+    phase = model.phases[0]
     # Point-nav episodes run to the limit, so each task's 20 steps are 2 whole episodes.
     sums = phase.rollouts.rewards.reshape(4, 2, 10).sum(axis=2)
     np.testing.assert_allclose(np.array(phase.rollouts.episode_returns), sums, rtol=1e-5)
@@ -302,7 +302,7 @@ def test_load_by_registered_id(tmp_path: Path) -> None:
 def test_adapt_public_api_returns_policies_one_can_predict_with() -> None:
     model = tiny_model()
     tasks = model.sample_tasks(4)
-    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), 4)
+    params = model.initial_parameters(4)
     rollouts = model.sampler.collect(tasks, params, model.n_steps, lambda *_: True, 0)
     adapted = model.adapt(rollouts)
     assert adapted["action_net.weight"].shape[0] == 4
@@ -350,8 +350,8 @@ def test_tiny_budget_on_real_ml10_updates_the_policy_and_first_order_differs_fro
         assert float(values["train/line_search_success"]) == 1.0 and float(values["train/surrogate_improvement"]) > 0
         assert 0.0 < float(values["train/kl"]) <= model.target_kl
         final[first_order] = actor_state(model)
-        for name in model._actor_names:
+        for name in model.actor_parameter_names:
             assert not th.equal(final[first_order][name], initial[name]), (first_order, name)
     # Same seed, same data: only the meta-gradient differs, so FOMAML must land elsewhere than MAML.
-    for name in model._actor_names:
+    for name in model.actor_parameter_names:
         assert not th.allclose(final[True][name], final[False][name]), name

@@ -45,7 +45,7 @@ def rollouts_from(transitions: list[Timestep], actions: str = "raw") -> Rollouts
 
 
 def initial_params(model: MAMLTRPO, n_envs: int) -> Params:
-    return adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), n_envs)
+    return model.initial_parameters(n_envs)
 
 
 def assert_params_equal(actual: Params | None, expected: Params) -> None:

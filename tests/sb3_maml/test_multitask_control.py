@@ -22,7 +22,7 @@ def test_the_control_collects_one_phase_per_iteration_and_trains() -> None:
     assert model.steps_per_iteration == 4 * 20  # 4 tasks x 2 episodes x 10 steps, no post-adaptation phase
     before = {k: v.clone() for k, v in model.policy.state_dict().items()}
     model.learn(2 * model.steps_per_iteration)
-    assert model._n_updates == 2
+    assert model.iterations_done == 2
     assert any(not th.equal(v, before[k]) for k, v in model.policy.state_dict().items() if k.startswith("action"))
 
 
@@ -31,9 +31,9 @@ def test_the_controls_outer_step_is_trpo_on_the_unadapted_policy() -> None:
     model = control()
     _, callback = model._setup_learn(model.steps_per_iteration, None)
     assert model.collect_rollouts(model.env, callback, None, model.n_steps)
-    assert len(model._phases) == 1
-    phase = model._phases[0]
-    params = model._initial_params(4)
+    assert len(model.phases) == 1
+    phase = model.phases[0]
+    params = model.initial_parameters(4)
     adapted, losses = adaptation.adapt_parameters(model.policy, params, [], model.inner_lr)
     assert losses == [] and all(th.equal(adapted[k], params[k]) for k in params)
     with th.no_grad():

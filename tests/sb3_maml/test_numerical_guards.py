@@ -11,7 +11,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.logger import Logger
 
-from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml import MAMLTRPO
 from sb3_maml.envs import PointNavEnv
 from tests.sb3_maml.conftest import TINY, point_nav
 
@@ -40,7 +40,7 @@ def test_a_non_finite_outer_step_is_skipped_and_the_parameters_stay() -> None:
 def test_a_non_finite_value_target_does_not_reach_the_value_network() -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, batch_size=10_000, **TINY)
     collected(model)
-    for phase in model._phases:
+    for phase in model.phases:
         phase.returns[:] = float("nan")
     with pytest.warns(RuntimeWarning, match="value-network minibatches"):
         model.train()
@@ -51,7 +51,7 @@ def test_a_non_finite_value_target_does_not_reach_the_value_network() -> None:
 def test_non_finite_adapted_parameters_keep_the_previous_ones() -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
     tasks = model.sample_tasks(4)
-    params = adaptation.batch_parameters(adaptation.actor_parameters(model.policy, model._actor_names), 4)
+    params = model.initial_parameters(4)
     rollouts = model.sampler.collect(tasks, params, model.n_steps, lambda *_: True, 0)
     rollouts.rewards[1, 3] = float("inf")  # task 1's advantages become non-finite
     with pytest.warns(RuntimeWarning, match="non-finite adapted parameters"):
@@ -75,7 +75,7 @@ def test_non_finite_observations_of_a_users_env_are_counted_and_kept_out() -> No
     model = MAMLTRPO("MlpPolicy", env, seed=0, **TINY)
     collected(model)
     assert model.logger.name_to_value["meta/pre_adapt_unstable_steps"] > 0
-    assert all(bool(th.isfinite(p.observations).all()) for p in model._phases)
+    assert all(bool(th.isfinite(p.observations).all()) for p in model.phases)
     model.train()
     assert all(bool(th.isfinite(p).all()) for p in model.policy.parameters())
 

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml import MAMLTRPO
 from sb3_maml.cli import build_parser
 from sb3_maml.cli.options import run_config
 from sb3_maml.envs.point_nav import SUCCESS_RADIUS
@@ -38,7 +38,7 @@ def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_ask
     vec_env = meta_vec_env(point_nav(), 3)
     chosen = _tasks_of(trained, result, vec_env)
     sampler = VecEnvSampler(vec_env, trained.policy)
-    initial = adaptation.batch_parameters(adaptation.actor_parameters(trained.policy, trained._actor_names), 3)
+    initial = trained.initial_parameters(3)
     support = sampler.collect(chosen, initial, 10 * 10, lambda *_: True, phase_seed(5, 0))
     assert all(len(r) == 10 for r in support.episode_returns)
     adapted = trained.adapt(support, initial)
@@ -141,7 +141,7 @@ def test_fitted_value_baseline_trains_the_actor_and_leaves_the_policys_value_net
     after = model.policy.state_dict()
     critic = [k for k in before if k.startswith(("mlp_extractor.value_net", "value_net"))]
     assert critic and all(np.array_equal(before[k], after[k]) for k in critic)
-    assert any(not np.array_equal(before[k], after[k]) for k in model._actor_names)
+    assert any(not np.array_equal(before[k], after[k]) for k in model.actor_parameter_names)
 
 
 def test_metaworld_plus_episodes_end_at_the_first_success_as_metaworlds_evaluator_counts_them() -> None:

@@ -29,7 +29,7 @@ def test_two_plus_two_iterations_equal_four(tmp_path: Path, baseline: str) -> No
     resumed = MAMLTRPO.load(tmp_path / "half.zip", env=point_nav())
     resumed.learn(2 * resumed.steps_per_iteration, reset_num_timesteps=False)
 
-    assert resumed.num_timesteps == straight.num_timesteps and resumed._n_updates == 4
+    assert resumed.num_timesteps == straight.num_timesteps and resumed.iterations_done == 4
     for key, value in straight.policy.state_dict().items():
         assert th.equal(resumed.policy.state_dict()[key], value), key
 

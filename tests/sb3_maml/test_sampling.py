@@ -263,7 +263,7 @@ def test_iterations_log_where_the_sampling_time_went_summed_over_workers() -> No
     model.set_logger(configure(None, []))
     _, callback = model._setup_learn(model.steps_per_iteration, None)
     model.collect_rollouts(model.env, callback, None, model.n_steps)
-    parts = [phase.rollouts.seconds for phase in model._phases]
+    parts = [phase.rollouts.seconds for phase in model.phases]
     assert all(set(p) == {"env", "policy", "loop"} and min(p.values()) >= 0 for p in parts)
     assert all(p["env"] > 0 and p["policy"] > 0 for p in parts)
     logged = model.logger.name_to_value

@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.evaluation import adaptation_rollouts
 from sb3_maml.experiment import CONFIGS, Sampling
 from tests.fresh_home import new_user_environment
 
@@ -34,7 +35,7 @@ def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_
     assert out.returncode == 0, out.stderr[-3000:]
     saved = tmp_path / "logs" / "maml_trpo" / "MAML-PointNav-v0_1" / "MAML-PointNav-v0.zip"
     model = MAMLTRPO.load(saved)
-    assert model.num_timesteps == 1600 and model._n_updates == 1
+    assert model.num_timesteps == 1600 and model.iterations_done == 1
     assert (model.meta_batch_size, model.episodes_per_task) == (4, 2)  # the -params overrides
     assert model.inner_lr == 0.1 and model.baseline == "linear"  # from maml_trpo.yml
     assert "sb3_maml.callbacks.MetaEvalCallback" in (saved.parent / "MAML-PointNav-v0" / "config.yml").read_text()
@@ -56,9 +57,7 @@ def test_launcher_turns_the_zoos_unadapted_eval_off_and_reads_its_config_only_fo
     assert zoo_arguments(["--algo", "ppo", "--env", "CartPole-v1"]) == ["--algo", "ppo", "--env", "CartPole-v1"]
 
 
-def test_ml10_zoo_config_is_the_papers_configuration_when_read_from_a_clone() -> None:
-    in_clone = ROOT / "hyperparams" / "maml_trpo.yml"
-    assert in_clone.read_text() == CONFIG.read_text()
+def test_ml10_zoo_config_is_the_papers_configuration() -> None:
     ml10 = yaml.safe_load(CONFIG.read_text())["ML10-train-v0"]
     paper = CONFIGS["paper"]
     assert {k: ml10[k] for k in paper.model_kwargs()} == paper.model_kwargs()
@@ -111,7 +110,7 @@ def test_zoo_enjoy_acts_with_the_policy_adapted_to_its_envs_task_or_before_adapt
     tasks_env = gym.make("MAML-PointNav-v0")
     tasks_env.reset(seed=0)
     tasks = tasks_env.unwrapped.sample_tasks(1)  # type: ignore[attr-defined]  # the zoo's env's task, seed 0
-    _, params = model.adaptation_rollouts(tasks, env=gym.make("MAML-PointNav-v0"), num_steps=1, seed=0)
+    _, params = adaptation_rollouts(model, tasks, env=gym.make("MAML-PointNav-v0"), num_steps=1, seed=0)
     expected = {
         "after": deterministic_return(model.adapted_policy(params, task_index=0), tasks[0]),
         "before": deterministic_return(model.policy, tasks[0]),

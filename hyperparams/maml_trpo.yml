@@ -1,1 +1,0 @@
-../sb3_maml/zoo/maml_trpo.yml

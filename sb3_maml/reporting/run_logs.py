@@ -1,0 +1,67 @@
+"""What a run directory holds (:class:`RunLogs`), read once for the report, the figures and the study."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_maml.evaluation import AdaptationResult
+from sb3_maml.maml_trpo.hyperparameters import reported_steps
+
+
+@dataclass
+class RunLogs:
+    """What a run directory holds; missing files are empty."""
+
+    directory: Path
+    config: dict[str, Any] = field(default_factory=dict)
+    progress: list[dict[str, str]] = field(default_factory=list)
+    history: list[dict[str, Any]] = field(default_factory=list)
+    final: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def read(cls, directory: Path) -> RunLogs:
+        if not directory.is_dir():
+            raise FileNotFoundError(f"no run directory at {directory}")
+        logs = cls(directory)
+        if (directory / "config.json").is_file():
+            logs.config = json.loads((directory / "config.json").read_text())
+        if (directory / "progress.csv").is_file():
+            with open(directory / "progress.csv", newline="") as f:
+                logs.progress = list(csv.DictReader(f))
+        if (directory / "eval_history.json").is_file():
+            logs.history = json.loads((directory / "eval_history.json").read_text())
+        if (directory / "final_evaluation.json").is_file():
+            logs.final = json.loads((directory / "final_evaluation.json").read_text())
+        if not (logs.progress or logs.history or logs.final):
+            raise FileNotFoundError(
+                f"{directory} holds no progress.csv, eval_history.json or final_evaluation.json: nothing to plot"
+            )
+        return logs
+
+    def result(self, split: str, who: str) -> AdaptationResult | None:
+        data = self.final.get(split, {}).get(who)
+        return AdaptationResult.from_dict(data) if data else None
+
+    def recorded(self, split: str, who: str, key: str) -> np.ndarray | None:
+        """The final evaluation's (n_tasks, K + 1) array ``key`` (an entry of ``report.EXPLORATION``), ``None`` if it
+        was not recorded."""
+        values = (self.final.get(split, {}).get(who) or {}).get(key)
+        return None if values is None else np.asarray(values, dtype=np.float64)
+
+    def recorded_by_family(self, split: str, who: str, key: str) -> dict[str, list[float]] | None:
+        """Per family, the final evaluation's ``key`` (an entry of ``report.EXPLORATION``) after 0..K steps, as its
+        ``by_family`` entries hold it; ``None`` if a family lacks it."""
+        table = (self.final.get(split, {}).get(who) or {}).get("by_family") or {}
+        if not table or any(values.get(key) is None for values in table.values()):
+            return None
+        return {family: [float(v) for v in values[key]] for family, values in table.items()}
+
+    @property
+    def inner_steps(self) -> int:
+        return reported_steps(int(self.config.get("config", {}).get("num_inner_steps", 1)))

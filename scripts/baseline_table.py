@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_maml.experiment import CONFIGS
-from sb3_maml.reporting.run_logs import RunLogs
+from sb3_maml.app.experiment import CONFIGS
+from sb3_maml.app.reporting.run_logs import RunLogs
 
 NOT_AN_ARM = {"iterations", "preset", "video_families", "eval_freq", "eval_tasks", "eval_episodes", "checkpoint_freq"}
 """Configuration fields that do not make runs different arms (budget, bookkeeping, evaluation schedule)."""

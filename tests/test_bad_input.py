@@ -12,10 +12,11 @@ import pytest
 from gymnasium.error import ResetNeeded
 
 import ml10_gym
-from sb3_maml import MAMLTRPO, hub
-from sb3_maml.cli import main
+from sb3_maml import MAMLTRPO
+from sb3_maml.app import hub
+from sb3_maml.app.cli import main
+from sb3_maml.app.experiment import ExperimentConfig
 from sb3_maml.evaluation import evaluate_adaptation
-from sb3_maml.experiment import ExperimentConfig
 from tests.sb3_maml.conftest import TINY, point_nav
 
 TABLE = Path(__file__).parents[1] / "docs" / "errors.md"
@@ -130,7 +131,7 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
 
 
 def _preset(name: str) -> object:
-    from sb3_maml.experiment import CONFIGS, with_preset
+    from sb3_maml.app.experiment import CONFIGS, with_preset
 
     return with_preset(CONFIGS["paper"], name)
 
@@ -140,7 +141,7 @@ def _study_config(tmp: Path) -> bool:
     import dataclasses
     import json
 
-    from sb3_maml.experiment import CONFIGS
+    from sb3_maml.app.experiment import CONFIGS
 
     (tmp / "study_config.json").write_text(json.dumps({"config": dataclasses.asdict(CONFIGS["smoke"]), "seeds": [0]}))
     return True
@@ -182,7 +183,7 @@ def _bare_point_nav() -> gym.Env:
 
 
 def _parse(argv: list[str]) -> int:
-    from sb3_maml.cli import build_parser
+    from sb3_maml.app.cli import build_parser
 
     try:
         build_parser().parse_args(argv)

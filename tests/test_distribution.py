@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 import ml10_gym
-from sb3_maml.cli import main
+from sb3_maml.app.cli import main
 
 tomllib = pytest.importorskip("tomllib", reason="tomllib is Python 3.11's")
 

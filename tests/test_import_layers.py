@@ -66,7 +66,7 @@ def test_the_import_contract_holds_layers_point_down_and_ml10_gym_stands_alone()
 @pytest.mark.parametrize(
     "module, upward",
     [
-        ("sb3_maml/maml_trpo/trust_region.py", "from sb3_maml import experiment"),  # the algorithm reaching the app
+        ("sb3_maml/maml_trpo/trust_region.py", "from sb3_maml.app import experiment"),  # the algorithm reaching the app
         ("sb3_maml/sampling/base.py", "from sb3_maml.maml_trpo import MAMLTRPO"),  # a part reaching the algorithm
         ("ml10_gym/pool.py", "import sb3_maml"),  # the env suite reaching the algorithm's package
     ],

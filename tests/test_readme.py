@@ -90,7 +90,7 @@ def published_model_commands() -> list[list[str]]:
 
 
 def test_the_first_steps_published_model_is_committed_and_its_commands_parse() -> None:
-    from sb3_maml.cli import build_parser
+    from sb3_maml.app.cli import build_parser
 
     commands = published_model_commands()
     assert [c[0] for c in commands] == ["evaluate", "video"]

@@ -9,7 +9,7 @@ import torch as th
 from gymnasium import spaces
 
 import sb3_maml  # noqa: F401  # registers MAML-PointNav-v0
-from sb3_maml.experiment import ExperimentConfig
+from sb3_maml.app.experiment import ExperimentConfig
 
 
 class BanditMetaEnv(gym.Env):

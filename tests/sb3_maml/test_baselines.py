@@ -92,7 +92,7 @@ def test_fitted_value_mlp_is_deterministic_and_leaves_the_global_torch_stream_al
 
 
 def test_baselines_list_names_all_three_when_read_by_the_cli_and_the_algorithm() -> None:
-    from sb3_maml.cli import build_parser
+    from sb3_maml.app.cli import build_parser
 
     assert BASELINES == ("value", "linear", "fitted_value")
     args = build_parser().parse_args(["train", "--out", "x", "--baseline", "fitted_value"])

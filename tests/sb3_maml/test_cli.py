@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 
 import ml10_gym
-from sb3_maml.cli import build_parser, main
-from sb3_maml.cli.options import run_config
-from sb3_maml.experiment import ExperimentConfig
-from sb3_maml.reporting.report import FIGURES
+from sb3_maml.app.cli import build_parser, main
+from sb3_maml.app.cli.options import run_config
+from sb3_maml.app.experiment import ExperimentConfig
+from sb3_maml.app.reporting.report import FIGURES
 from tests.fresh_home import new_user_environment
 
 OUTPUTS = (*FIGURES, "results.json", "results.md")
@@ -163,7 +163,7 @@ def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: py
 
 @pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"]])
 def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
-    argv = [sys.executable, "-m", "sb3_maml.cli", *command, "--help"]
+    argv = [sys.executable, "-m", "sb3_maml.app.cli", *command, "--help"]
     out = subprocess.run(argv, capture_output=True, text=True, env=new_user_environment(tmp_path / "home"))
     assert out.returncode == 0
     assert "usage: ml10-maml" in out.stdout
@@ -173,7 +173,7 @@ def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
 
 
 def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given() -> None:
-    from sb3_maml.experiment import CONFIGS
+    from sb3_maml.app.experiment import CONFIGS
 
     paper = CONFIGS["paper"]
     args = build_parser().parse_args(["evaluate", "m.zip", "--out", "x"])
@@ -193,7 +193,7 @@ def test_episode_length_flag_allows_metaworld_limit_when_given_it() -> None:
 
 
 def test_the_sampler_options_are_recorded_and_refused_when_they_do_not_fit(tmp_path: Path) -> None:
-    from sb3_maml.cli import main
+    from sb3_maml.app.cli import main
 
     out = tmp_path / "run"
     argv = ["train", "--out", str(out), "--config", "smoke", "--iterations", "1", "--no-progress-bar"]

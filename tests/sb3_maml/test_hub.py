@@ -16,12 +16,12 @@ import torch as th
 import yaml
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.experiment import train
+from sb3_maml.app.experiment import train
 from tests.sb3_maml.conftest import POINT_NAV_RUN
 
 hub_constants = pytest.importorskip("huggingface_hub.constants", reason="the 'hub' extra is not installed")
 
-from sb3_maml import hub  # noqa: E402
+from sb3_maml.app import hub  # noqa: E402
 
 CONFIG = POINT_NAV_RUN
 
@@ -31,7 +31,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[MAMLTRPO, Path]:
     out = tmp_path_factory.mktemp("run")
     model = train(out, CONFIG, seed=0, progress_bar=False)
     pytest.importorskip("moviepy", reason="the 'video' extra is not installed")
-    from sb3_maml.video import write_mp4
+    from sb3_maml.app.video import write_mp4
 
     (out / "videos").mkdir()
     frames = [np.full((32, 32, 3), 40 * i, dtype=np.uint8) for i in range(4)]

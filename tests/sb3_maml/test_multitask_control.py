@@ -8,8 +8,8 @@ import dataclasses
 import torch as th
 
 from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.app.experiment import CONFIGS, PRESETS, with_preset
 from sb3_maml.evaluation import evaluate_adaptation
-from sb3_maml.experiment import CONFIGS, PRESETS, with_preset
 from tests.sb3_maml.conftest import TINY, point_nav
 
 

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.cli import build_parser
-from sb3_maml.cli.options import run_config
+from sb3_maml.app.cli import build_parser
+from sb3_maml.app.cli.options import run_config
+from sb3_maml.app.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.envs.point_nav import SUCCESS_RADIUS
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
-from sb3_maml.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.meta_env import meta_vec_env
 from sb3_maml.protocols import EVALUATION_SEED_OFFSET, benchmark_facts, phase_seed
 from sb3_maml.sampling import VecEnvSampler
@@ -104,7 +104,7 @@ def test_tuned_preset_goes_over_the_smoke_budget_when_both_are_given() -> None:
 
 
 def test_preset_is_recorded_in_config_json_when_a_run_starts(tmp_path: Path) -> None:
-    from sb3_maml.experiment import train
+    from sb3_maml.app.experiment import train
 
     config = with_preset(
         dataclasses.replace(

@@ -114,7 +114,7 @@ def test_the_readme_cluster_recipe_trains_with_as_many_workers_as_the_head_node_
 ) -> None:
     # The README's command on a smaller budget: the held-out evaluation at iteration 0, then a training iteration
     # on the same 2 CPUs, then the evaluation after it.
-    ml10_maml = [sys.executable, "-m", "sb3_maml.cli"]  # the `ml10-maml` command, of the code under test
+    ml10_maml = [sys.executable, "-m", "sb3_maml.app.cli"]  # the `ml10-maml` command, of the code under test
     command = [*ml10_maml, "train", "--config", "smoke", "--iterations", "1", "--meta-batch-size", "2"]
     command += ["--eval-tasks", "2", "--out", str(tmp_path / "r"), "--sampler", "ray", "--ray-address", "auto"]
     command += ["--n-workers", "2", "--no-progress-bar"]

@@ -64,12 +64,12 @@ def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path
     import sys
     import time
 
-    from sb3_maml.cli import main
+    from sb3_maml.app.cli import main
 
     straight, killed = tmp_path / "straight", tmp_path / "killed"
     assert main(["train", "--out", str(straight), *RUN]) == 0
 
-    argv = [sys.executable, "-m", "sb3_maml.cli", "train", "--out", str(killed), *RUN]
+    argv = [sys.executable, "-m", "sb3_maml.app.cli", "train", "--out", str(killed), *RUN]
     process = subprocess.Popen(argv, env=new_user_environment(tmp_path / "home"))
     deadline = time.time() + 300
     while not list((killed / "checkpoints").glob("maml_00002_*.zip")) and time.time() < deadline:
@@ -98,7 +98,7 @@ def tensorboard_steps(run: Path) -> list[int]:
 
 
 def test_resume_without_a_checkpoint_is_refused(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
-    from sb3_maml.cli import main
+    from sb3_maml.app.cli import main
 
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "not a run directory" in caplog.text
@@ -146,7 +146,7 @@ def test_checkpoints_are_written_atomically(tmp_path: Path, monkeypatch: pytest.
 def test_results_of_a_resumed_run_count_the_training_time_of_every_process(tmp_path: Path) -> None:
     import csv
 
-    from sb3_maml.reporting.report import make_report
+    from sb3_maml.app.reporting.report import make_report
 
     # SB3's time/time_elapsed restarts with each process: 2 h before the resume (iterations 1-2), 1 h after.
     elapsed = {1: 3600, 2: 7200, 3: 1800, 4: 3600}

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from stable_baselines3.common import logger as sb3_logger
 
-from sb3_maml import provenance
-from sb3_maml.cli import main
-from sb3_maml.experiment import Sampling, train
-from sb3_maml.reporting.report import make_report
+from sb3_maml.app import provenance
+from sb3_maml.app.cli import main
+from sb3_maml.app.experiment import Sampling, train
+from sb3_maml.app.reporting.report import make_report
 from tests.sb3_maml.conftest import POINT_NAV_RUN
 
 ROOT = Path(__file__).parents[2]

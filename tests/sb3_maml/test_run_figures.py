@@ -9,10 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from sb3_maml.cli import main
-from sb3_maml.experiment import reproduce
-from sb3_maml.reporting.report import make_report
-from sb3_maml.reporting.run_figures import RUN_FIGURES
+from sb3_maml.app.cli import main
+from sb3_maml.app.experiment import reproduce
+from sb3_maml.app.reporting.report import make_report
+from sb3_maml.app.reporting.run_figures import RUN_FIGURES
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 

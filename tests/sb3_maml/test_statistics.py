@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sb3_maml.reporting.statistics import (
+from sb3_maml.app.reporting.statistics import (
     family_interval,
     gains,
     interval_names,

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 import ml10_gym
-from sb3_maml.cli import main
+from sb3_maml.app.cli import main
+from sb3_maml.app.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.app.reporting.report import make_report
+from sb3_maml.app.reporting.study_report import STUDY_FIGURES, aggregate, find_runs, summarise
+from sb3_maml.app.study import STUDY_CONFIG, check_seed_run, plan, seed_state, study_seeds
 from sb3_maml.evaluation import AdaptationResult
-from sb3_maml.experiment import CONFIGS, ExperimentConfig
-from sb3_maml.reporting.report import make_report
-from sb3_maml.reporting.study_report import STUDY_FIGURES, aggregate, find_runs, summarise
-from sb3_maml.study import STUDY_CONFIG, check_seed_run, plan, seed_state, study_seeds
 from tests.fresh_home import new_user_environment
 
 CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_adaptation_steps=1))
@@ -292,7 +292,7 @@ def test_training_gain_per_family_comes_from_the_logs_when_a_run_was_interrupted
 
 def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixture_study: Path) -> None:
     into = fixture_study.parent / "elsewhere"
-    argv = ["-m", "sb3_maml.cli", "study", "--aggregate", str(fixture_study), "--into", str(into)]
+    argv = ["-m", "sb3_maml.app.cli", "study", "--aggregate", str(fixture_study), "--into", str(into)]
     env = new_user_environment(fixture_study.parent / "home")
     done = subprocess.run([sys.executable, *argv, "--bootstrap-reps", "100"], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr

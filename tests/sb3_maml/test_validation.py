@@ -7,9 +7,9 @@ import pytest
 
 from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml import MAMLTRPO
+from sb3_maml.app.experiment import ExperimentConfig
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.evaluation import evaluate_adaptation
-from sb3_maml.experiment import ExperimentConfig
 from tests.sb3_maml.conftest import TINY, point_nav
 
 

@@ -17,7 +17,7 @@ pytest.importorskip("moviepy", reason="the 'video' extra is not installed")
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the 'video' extra is not installed")
 
 from sb3_maml import MAMLTRPO  # noqa: E402
-from sb3_maml.video import adaptation_video, render_episode  # noqa: E402
+from sb3_maml.app.video import adaptation_video, render_episode  # noqa: E402
 
 STEPS = 8
 SIZE = 64
@@ -114,7 +114,7 @@ def test_two_families_rendered_in_one_process_give_the_frames_each_gives_alone(t
 def test_video_command_writes_one_video_per_family_of_a_saved_model(
     model: MAMLTRPO, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
-    from sb3_maml.cli import main
+    from sb3_maml.app.cli import main
 
     model.save(tmp_path / "model.zip")
     argv = ["video", str(tmp_path / "model.zip"), "--family", "lever-pull", "--task", "7", "--out", str(tmp_path)]

@@ -1,4 +1,4 @@
-"""The RL Baselines3 Zoo launcher: a real rl_zoo3 run through ``python -m sb3_maml.zoo``, and the zoo's enjoy and
+"""The RL Baselines3 Zoo launcher: a real rl_zoo3 run through ``python -m sb3_maml.app.zoo``, and the zoo's enjoy and
 record_video acting with a maml_trpo model after adaptation."""
 
 from __future__ import annotations
@@ -14,20 +14,20 @@ import pytest
 import yaml
 
 from sb3_maml import MAMLTRPO
+from sb3_maml.app.experiment import CONFIGS, Sampling
 from sb3_maml.evaluation import adaptation_rollouts
-from sb3_maml.experiment import CONFIGS, Sampling
 from tests.fresh_home import new_user_environment
 
 pytest.importorskip("rl_zoo3", reason="the 'zoo' extra is not installed")
 
-from sb3_maml.zoo import CONFIG, main, zoo_arguments
+from sb3_maml.app.zoo import CONFIG, main, zoo_arguments
 
 ROOT = Path(__file__).parents[2]
 
 
 @pytest.mark.slow  # rl_zoo3 imports optuna and more: about 40 s on 2 busy cores
 def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_path: Path) -> None:
-    command = [sys.executable, "-m", "sb3_maml.zoo", "--algo", "maml_trpo", "--env", "MAML-PointNav-v0"]
+    command = [sys.executable, "-m", "sb3_maml.app.zoo", "--algo", "maml_trpo", "--env", "MAML-PointNav-v0"]
     command += ["-n", "1600", "--seed", "0", "-f", str(tmp_path / "logs")]  # one iteration: 4 x 2 x 100 x 2
     command += ["-params", "meta_batch_size:4", "episodes_per_task:2", "n_workers:1"]
     env = new_user_environment(tmp_path / "home")
@@ -77,7 +77,7 @@ def zoo_folder(tmp_path: Path, env_id: str, **kwargs: object) -> Path:
 
 def zoo(command: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
     out = subprocess.run(
-        [sys.executable, "-m", "sb3_maml.zoo", command, "--algo", "maml_trpo", *args],
+        [sys.executable, "-m", "sb3_maml.app.zoo", command, "--algo", "maml_trpo", *args],
         cwd=cwd,
         env=new_user_environment(cwd / "home"),
         capture_output=True,

@@ -1,7 +1,7 @@
 """``ml10-maml study``: the experiment once per seed, resumable as a whole, then its aggregate over seeds.
 
 A study directory holds ``study_config.json`` (the configuration and the seeds asked for) and one run
-directory per seed, ``seed-<k>/``, each written by :func:`sb3_maml.experiment.reproduce`. Running a study
+directory per seed, ``seed-<k>/``, each written by :func:`sb3_maml.app.experiment.reproduce`. Running a study
 again (or ``ml10-maml study --resume DIR``) continues it:
 
 - a seed whose ``final_evaluation.json`` exists is finished and kept as it is (its report is remade only
@@ -13,7 +13,7 @@ again (or ``ml10-maml study --resume DIR``) continues it:
   cleared first).
 
 Each seed's directory must have been started with the study's configuration and its own seed; anything
-else is refused, naming the difference. Then :func:`sb3_maml.reporting.study_report.aggregate` writes
+else is refused, naming the difference. Then :func:`sb3_maml.app.reporting.study_report.aggregate` writes
 ``study.json``, ``study.md`` and the figures.
 
 Seeds run one after another (:func:`run_sequentially`). Running them side by side, for example one per
@@ -32,11 +32,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from sb3_maml.app.experiment import ExperimentConfig, Sampling, load_run, reproduce
+from sb3_maml.app.reporting.report import make_report
+from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
+from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
 from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
-from sb3_maml.experiment import ExperimentConfig, Sampling, load_run, reproduce
-from sb3_maml.reporting.report import make_report
-from sb3_maml.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
-from sb3_maml.reporting.study_report import aggregate, is_finished, seed_directory
 
 logger = logging.getLogger(__name__)
 

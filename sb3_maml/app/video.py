@@ -1,7 +1,7 @@
 """Videos of adaptation: one held-out task's episode before adaptation and after K inner steps, side by side.
 With a trained ``model`` (the ``video`` extra and a GL backend)::
 
-    from sb3_maml.video import adaptation_video
+    from sb3_maml.app.video import adaptation_video
     video = adaptation_video(model, "door-close", "videos/", steps=1)  # videos/door-close.mp4 and .gif
 
 Each panel is one episode of the task, rendered offscreen (see :mod:`ml10_gym.rendering` for the GL

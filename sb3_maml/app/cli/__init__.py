@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ml10_gym import MAX_EPISODE_STEPS
-from sb3_maml.cli.options import (
+from sb3_maml.app.cli.options import (
     EPISODE_STEPS,
     POSITIVE_INT,
     evaluation_mode_options,
@@ -34,11 +34,11 @@ from sb3_maml.cli.options import (
     saved_model,
     training_options,
 )
-from sb3_maml.cli.study import add_study_command, run_study
-from sb3_maml.cli.video import add_video_command, run_video
-from sb3_maml.experiment import CONFIGS
-from sb3_maml.provenance import package_version
-from sb3_maml.reporting.run_figures import RUN_FIGURES, figure_lines
+from sb3_maml.app.cli.study import add_study_command, run_study
+from sb3_maml.app.cli.video import add_video_command, run_video
+from sb3_maml.app.experiment import CONFIGS
+from sb3_maml.app.provenance import package_version
+from sb3_maml.app.reporting.run_figures import RUN_FIGURES, figure_lines
 
 EXAMPLES = __doc__.split("\n\n", 1)[1] if __doc__ else ""
 FIGURES_EPILOG = "figures of a run directory (each drawn where its data is there):\n" + "\n".join(
@@ -146,7 +146,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     log = logging.getLogger("ml10-maml")
     try:
         if args.command == "plot":
-            from sb3_maml.reporting.report import make_report
+            from sb3_maml.app.reporting.report import make_report
 
             results = make_report(args.run_dir)
             log.info("wrote %s and results.md/json in %s", ", ".join(results["figures"]), args.run_dir)
@@ -157,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "video":
             run_video(args)
         else:
-            from sb3_maml import experiment
+            from sb3_maml.app import experiment
 
             resume = args.resume is not None
             overrides = given_overrides(args)
@@ -186,8 +186,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    from sb3_maml.experiment import final_evaluation
-    from sb3_maml.reporting.report import make_report
+    from sb3_maml.app.experiment import final_evaluation
+    from sb3_maml.app.reporting.report import make_report
 
     model = saved_model(args.model)
     sampling_of(args).apply(model)

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maml.reporting import figures
-from sb3_maml.reporting.study_markdown import SPLITS, WHO
+from sb3_maml.app.reporting import figures
+from sb3_maml.app.reporting.study_markdown import SPLITS, WHO
 
 STUDY_FIGURES = ("study_learning_curves.png", "study_family_success.png", "study_adaptation.png")
 SEED_COLOURS = ("#1f77b4", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22", "#7f7f7f")

@@ -1,4 +1,4 @@
-"""The RL Baselines3 Zoo's command line with ``maml_trpo`` added: ``python -m sb3_maml.zoo``.
+"""The RL Baselines3 Zoo's command line with ``maml_trpo`` added: ``python -m sb3_maml.app.zoo``.
 
 rl_zoo3 checks ``--algo`` against its static ``ALGOS`` dict before it imports any ``--gym-packages``, and
 has no plugin entry point, so an algorithm from outside needs a launcher: this one adds
@@ -13,8 +13,8 @@ For ``--algo maml_trpo`` it also
   policy *before* adaptation, which says little of a meta-learner. The configuration's
   :class:`~sb3_maml.callbacks.MetaEvalCallback` evaluates held-out tasks after adaptation instead.
 
-The zoo's ``enjoy`` and ``record_video`` run through it too (``python -m sb3_maml.zoo enjoy ...``,
-``python -m sb3_maml.zoo record_video ...``, with their usual options). For ``--algo maml_trpo`` a meta-learned
+The zoo's ``enjoy`` and ``record_video`` run through it too (``python -m sb3_maml.app.zoo enjoy ...``,
+``python -m sb3_maml.app.zoo record_video ...``, with their usual options). For ``--algo maml_trpo`` a meta-learned
 policy is shown *after adaptation*, as ``ml10-maml video`` does: each of the zoo's envs gets a task of its own
 (drawn from ``--env`` with ``--seed``), the model adapts to it with its inner step (``--adaptation-steps K``,
 default the model's ``reported_steps``, 1 for the multi-task control; 0 shows the meta-learned initialisation,
@@ -117,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 def _run_as_zoo(command: str, arguments: list[str], run: Callable[[], object]) -> None:
     """``run()`` one of the zoo's commands with ``sys.argv`` as that command reads it."""
     saved = sys.argv
-    sys.argv = [f"{sys.executable} -m sb3_maml.zoo {command}", *arguments]
+    sys.argv = [f"{sys.executable} -m sb3_maml.app.zoo {command}", *arguments]
     try:
         run()
     finally:
@@ -178,8 +178,8 @@ class _Adaptation:
         import gymnasium as gym
 
         from sb3_maml import MAMLTRPO
+        from sb3_maml.app.experiment import Sampling
         from sb3_maml.evaluation import adaptation_rollouts
-        from sb3_maml.experiment import Sampling
 
         model = MAMLTRPO.load(path, device=device)
         Sampling(n_workers=1).apply(model)  # a few tasks: in this process
@@ -213,9 +213,9 @@ def _describe(task: Any) -> str:
 def _act_after_adaptation(arguments: list[str]) -> list[str]:
     """Make the zoo's ``enjoy`` and ``record_video`` act with adapted policies (:class:`_Adaptation`); return the
     arguments left for the zoo."""
-    from sb3_maml.cli.options import NON_NEGATIVE_INT
+    from sb3_maml.app.cli.options import NON_NEGATIVE_INT
 
-    parser = argparse.ArgumentParser(prog=f"{sys.executable} -m sb3_maml.zoo", add_help=False)
+    parser = argparse.ArgumentParser(prog=f"{sys.executable} -m sb3_maml.app.zoo", add_help=False)
     parser.add_argument("--adaptation-steps", type=NON_NEGATIVE_INT, default=None)
     options, rest = parser.parse_known_args(arguments)
     adaptation = _Adaptation(options.adaptation_steps)

@@ -1,6 +1,6 @@
 """``study.md``: a study's aggregate over seeds as tables, each saying which interval its brackets are.
 
-It reads the summary :func:`~sb3_maml.reporting.study_report.aggregate` writes to ``study.json``.
+It reads the summary :func:`~sb3_maml.app.reporting.study_report.aggregate` writes to ``study.json``.
 """
 
 from __future__ import annotations

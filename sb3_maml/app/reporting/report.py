@@ -24,16 +24,16 @@ from typing import Any
 import numpy as np
 
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
+from sb3_maml.app.provenance import provenance
+from sb3_maml.app.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
+from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
-from sb3_maml.provenance import provenance
-from sb3_maml.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
-from sb3_maml.reporting.run_logs import RunLogs
 
 logger = logging.getLogger(__name__)
 
 FIGURES = tuple(figure.file for figure in RUN_FIGURES)
-"""The files of :data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`, in the order they are drawn."""
+"""The files of :data:`~sb3_maml.app.reporting.run_figures.RUN_FIGURES`, in the order they are drawn."""
 TRAIN_SMOOTHING = 10
 """Without a final evaluation, training success is the mean of the last this-many iterations' logs."""
 EXPLORATION = {"action_std": 1.0, "mean_action_success": 100.0}
@@ -46,7 +46,7 @@ Results written before they existed have neither: reports say "not recorded"."""
 
 def paper_results() -> dict[str, Any]:
     """The paper's numbers, shipped with the package, with their source."""
-    text = resources.files("sb3_maml.reporting").joinpath("data/paper_results.json").read_text()
+    text = resources.files("sb3_maml.app.reporting").joinpath("data/paper_results.json").read_text()
     return dict(json.loads(text))
 
 

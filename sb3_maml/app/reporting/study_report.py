@@ -6,11 +6,11 @@ directories written by ``ml10-maml reproduce`` can be aggregated too. A run coun
 
 Every success number is a family's mean success over that family's evaluation tasks, per seed. The seed is
 what was randomised (one seed is one model, scored on every family), so every interval is over seeds
-(:mod:`sb3_maml.reporting.statistics`): the mean over seeds x families with a t-interval on the seeds' means,
+(:mod:`sb3_maml.app.reporting.statistics`): the mean over seeds x families with a t-interval on the seeds' means,
 the IQM with a seed-level bootstrap, each family's mean with the range over seeds (fewer than 5 seeds) or a
 t-interval. The adaptation gain after k steps is the same seed's success after k steps minus before any step
-(k = 0), formed per seed and family before any interval. :mod:`~sb3_maml.reporting.study_markdown` writes the
-tables and :mod:`~sb3_maml.reporting.study_figures` draws the figures.
+(k = 0), formed per seed and family before any interval. :mod:`~sb3_maml.app.reporting.study_markdown` writes the
+tables and :mod:`~sb3_maml.app.reporting.study_figures` draws the figures.
 """
 
 from __future__ import annotations
@@ -24,10 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maml.checkpoints import write_json_atomic
-from sb3_maml.reporting.report import EXPLORATION, TRAIN_SMOOTHING, paper_results
-from sb3_maml.reporting.run_logs import RunLogs
-from sb3_maml.reporting.statistics import (
+from sb3_maml.app.reporting.report import EXPLORATION, TRAIN_SMOOTHING, paper_results
+from sb3_maml.app.reporting.run_logs import RunLogs
+from sb3_maml.app.reporting.statistics import (
     CONFIDENCE,
     DEFAULT_REPS,
     DEFAULT_SEED,
@@ -37,8 +36,9 @@ from sb3_maml.reporting.statistics import (
     mean_curve,
     summarise_steps,
 )
-from sb3_maml.reporting.study_figures import STUDY_FIGURES, draw_figures
-from sb3_maml.reporting.study_markdown import SPLITS, WHO, study_markdown
+from sb3_maml.app.reporting.study_figures import STUDY_FIGURES, draw_figures
+from sb3_maml.app.reporting.study_markdown import SPLITS, WHO, study_markdown
+from sb3_maml.checkpoints import write_json_atomic
 
 __all__ = ["STUDY_FIGURES", "aggregate", "find_runs", "is_finished", "seed_directory", "study_markdown"]
 
@@ -100,10 +100,10 @@ def run_seed(run: RunLogs) -> int | None:
 def check_one_configuration(runs: Sequence[RunLogs]) -> None:
     """Refuse to aggregate runs of different configurations or of the same seed, naming the difference.
 
-    Each configuration is read as a resume reads it (:meth:`~sb3_maml.experiment.ExperimentConfig.from_record`),
+    Each configuration is read as a resume reads it (:meth:`~sb3_maml.app.experiment.ExperimentConfig.from_record`),
     so a run started before a field existed has that field's default.
     """
-    from sb3_maml.experiment import ExperimentConfig  # torch and SB3: only for aggregating
+    from sb3_maml.app.experiment import ExperimentConfig  # torch and SB3: only for aggregating
 
     configs = [dataclasses.asdict(ExperimentConfig.from_record(run.config.get("config", {}))) for run in runs]
     for key in sorted({k for config in configs for k in config}):
@@ -121,7 +121,7 @@ def score_matrices(runs: Sequence[RunLogs], split: str, who: str) -> dict[str, A
     """Success (percent) and return of each run on each family after 0..K steps, (runs, families, K + 1);
     ``None`` if a run has no such result.
 
-    Where every run recorded them (:data:`~sb3_maml.reporting.report.EXPLORATION`), also the mean action
+    Where every run recorded them (:data:`~sb3_maml.app.reporting.report.EXPLORATION`), also the mean action
     standard deviation (``action_std``) and the success acting with the mean action (``mean_action_success``,
     percent), alike; ``not_recorded`` names those some run lacks."""
     results = [run.result(split, who) for run in runs]

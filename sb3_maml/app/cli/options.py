@@ -9,8 +9,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ml10_gym import MAX_EPISODE_STEPS
+from sb3_maml.app.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
 from sb3_maml.baselines import BASELINES
-from sb3_maml.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
 from sb3_maml.protocols import PROTOCOLS
 
 if TYPE_CHECKING:

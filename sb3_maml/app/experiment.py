@@ -1,6 +1,6 @@
 """The paper's experiment as functions: train with held-out evaluations, evaluate the result, report it.
 
-``ml10-maml`` (:mod:`sb3_maml.cli`) is a thin layer over these; they can be called from Python too.
+``ml10-maml`` (:mod:`sb3_maml.app.cli`) is a thin layer over these; they can be called from Python too.
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ from stable_baselines3.common.callbacks import CallbackList
 
 from ml10_gym import TEST_TASKS, check_episode_limit
 from ml10_gym.tasks import check_family
+from sb3_maml.app.provenance import provenance, record_resume
+from sb3_maml.app.reporting.report import make_report
+from sb3_maml.app.reporting.run_figures import lists_figures
 from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import IterationCheckpoint, MetaEvalCallback
 from sb3_maml.checkpoints import (
@@ -34,9 +37,6 @@ from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.maml_trpo.hyperparameters import reported_steps
 from sb3_maml.protocols import PROTOCOLS, benchmark_facts
-from sb3_maml.provenance import provenance, record_resume
-from sb3_maml.reporting.report import make_report
-from sb3_maml.reporting.run_figures import lists_figures
 from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
 from sb3_maml.validation import check_int
 
@@ -372,14 +372,14 @@ def reproduce(
 
 
 def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed: int = 0) -> list[dict[str, Any]]:
-    """One video per family of ``config.video_families`` in ``out/videos`` (see :mod:`sb3_maml.video`), if the
+    """One video per family of ``config.video_families`` in ``out/videos`` (see :mod:`sb3_maml.app.video`), if the
     env is ML10's.
 
     A missing ``video`` extra or GL backend is logged, not raised: the run's results are already written.
     """
     if not config.eval_env.startswith("ML10-"):
         return []
-    from sb3_maml.video import held_out_videos
+    from sb3_maml.app.video import held_out_videos
 
     try:
         videos = held_out_videos(

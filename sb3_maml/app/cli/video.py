@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_maml.cli.options import EPISODE_STEPS, POSITIVE_INT, number, saved_model
+from sb3_maml.app.cli.options import EPISODE_STEPS, POSITIVE_INT, number, saved_model
 
 
 def add_video_command(commands: argparse._SubParsersAction) -> None:
@@ -33,7 +33,7 @@ def add_video_command(commands: argparse._SubParsersAction) -> None:
 
 def run_video(args: argparse.Namespace) -> None:
     """Render the videos ``args`` ask for and list each file with its captions."""
-    from sb3_maml.video import adaptation_video, held_out_videos
+    from sb3_maml.app.video import adaptation_video, held_out_videos
 
     model = saved_model(args.model)
     options = {

@@ -7,7 +7,7 @@ import functools
 import logging
 from pathlib import Path
 
-from sb3_maml.cli.options import (
+from sb3_maml.app.cli.options import (
     POSITIVE_INT,
     given_overrides,
     no_video_option,
@@ -24,7 +24,7 @@ DEFAULT_STUDY_SEEDS, SMOKE_STUDY_SEEDS = (0, 1, 2), (0, 1)
 
 def add_study_command(commands: argparse._SubParsersAction) -> None:
     """The ``study`` subcommand's parser: the training and sampling options of ``reproduce``, and the seeds."""
-    from sb3_maml.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
+    from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 
     study = commands.add_parser(
         "study",
@@ -94,8 +94,8 @@ def run_study(args: argparse.Namespace) -> None:
     :raises ValueError: for options that do not go together (``--seed``, or overrides with ``--aggregate`` or
         ``--resume``).
     """
-    from sb3_maml import study
-    from sb3_maml.reporting.study_report import aggregate
+    from sb3_maml.app import study
+    from sb3_maml.app.reporting.study_report import aggregate
 
     log = logging.getLogger("ml10-maml")
     if args.seed is not None:

@@ -1,8 +1,8 @@
 """The figures of a run, drawn from its logs, and a study's figures over seeds (matplotlib, PNG; a study's
-figures are put together in :mod:`sb3_maml.reporting.study_figures`).
+figures are put together in :mod:`sb3_maml.app.reporting.study_figures`).
 
 Which of these a run directory gets, and from what data, is listed once, in
-:data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`.
+:data:`~sb3_maml.app.reporting.run_figures.RUN_FIGURES`.
 """
 
 from __future__ import annotations

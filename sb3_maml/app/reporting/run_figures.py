@@ -1,10 +1,10 @@
 """The figures of a run directory, one entry each: its file, how it is drawn, what it shows, what data it needs.
 
-Everything that names a run's figures reads :data:`RUN_FIGURES`: :func:`~sb3_maml.reporting.report.make_report`
+Everything that names a run's figures reads :data:`RUN_FIGURES`: :func:`~sb3_maml.app.reporting.report.make_report`
 draws every entry, ``ml10-maml``'s help (:func:`figure_lines`) and the docstrings marked with
 :func:`lists_figures` list them, and ``tests/sb3_maml/test_run_figures.py`` checks that README.md's outputs table
 names every entry's file. Adding a figure is adding an entry here (a drawing function in
-:mod:`sb3_maml.reporting.figures` and one of the small adapters below) and a row to README's table.
+:mod:`sb3_maml.app.reporting.figures` and one of the small adapters below) and a row to README's table.
 
 >>> [figure.file for figure in RUN_FIGURES][:2]
 ['fig1_adaptation_gap.png', 'fig1_policy_loss.png']
@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
-from sb3_maml.reporting import figures
+from sb3_maml.app.reporting import figures
 
 if TYPE_CHECKING:
-    from sb3_maml.reporting.run_logs import RunLogs
+    from sb3_maml.app.reporting.run_logs import RunLogs
 
 
 @dataclass(frozen=True)
@@ -30,8 +30,8 @@ class ReportInputs:
     """What a run's figures are drawn from.
 
     :param logs: the run directory's files.
-    :param ours: the run's final success (:func:`~sb3_maml.reporting.report.final_success`).
-    :param paper: the paper's numbers (:func:`~sb3_maml.reporting.report.paper_results`).
+    :param ours: the run's final success (:func:`~sb3_maml.app.reporting.report.final_success`).
+    :param paper: the paper's numbers (:func:`~sb3_maml.app.reporting.report.paper_results`).
     """
 
     logs: RunLogs
@@ -179,6 +179,6 @@ def lists_figures(func: Documented) -> Documented:
     """Append the list of :data:`RUN_FIGURES` to ``func``'s docstring, so that no docstring lists them by hand."""
     if func.__doc__ is not None:  # None under python -OO
         listing = "\n".join(f"- ``{line.replace(':', '``:', 1)}" for line in figure_lines())
-        heading = "The figures (:data:`~sb3_maml.reporting.run_figures.RUN_FIGURES`):"
+        heading = "The figures (:data:`~sb3_maml.app.reporting.run_figures.RUN_FIGURES`):"
         func.__doc__ = f"{inspect.cleandoc(func.__doc__)}\n\n{heading}\n\n{listing}\n"
     return func

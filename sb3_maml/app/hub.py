@@ -1,7 +1,7 @@
 """Sharing models on the Hugging Face Hub, on ``huggingface_hub`` directly (the ``hub`` extra). With a trained
 ``model`` and its run directory (a network and ``hf auth login`` for the last two lines)::
 
-    from sb3_maml import hub
+    from sb3_maml.app import hub
     hub.package(model, "runs/paper", "hub/maml-ml10")  # model.zip, config.json, results.json, video, card
     hub.push("hub/maml-ml10", "you/maml-trpo-ml10")
     model = hub.load_from_hub("you/maml-trpo-ml10", trust_remote_code=True)
@@ -23,10 +23,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from sb3_maml.app.reporting.report import final_success
+from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.maml_trpo import MAMLTRPO
-from sb3_maml.reporting.report import final_success
-from sb3_maml.reporting.run_logs import RunLogs
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def model_card(results: dict[str, Any], repo_id: str = "<user>/<repo>", video: b
         'model = MAMLTRPO.load(path, env="ML10-train-v0")',
         "```",
         "",
-        f'or `sb3_maml.hub.load_from_hub("{repo_id}", trust_remote_code=True)`.',
+        f'or `sb3_maml.app.hub.load_from_hub("{repo_id}", trust_remote_code=True)`.',
         "",
         "`config.json` holds the training configuration, `results.json` the numbers above.",
         "",
@@ -177,7 +177,7 @@ def push(repo_dir: str | Path, repo_id: str, private: bool = False, token: str |
     hub = _hub()
     folder = Path(repo_dir)
     if not (folder / MODEL_FILE).is_file():
-        raise FileNotFoundError(f"{folder} holds no {MODEL_FILE}: make it with sb3_maml.hub.package first")
+        raise FileNotFoundError(f"{folder} holds no {MODEL_FILE}: make it with sb3_maml.app.hub.package first")
     api = hub.HfApi(token=token)
     api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
     commit = api.upload_folder(repo_id=repo_id, folder_path=str(folder), commit_message="Upload MAML-TRPO (ml10-maml)")

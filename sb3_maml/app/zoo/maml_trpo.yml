@@ -1,4 +1,4 @@
-# MAML-TRPO for the RL Baselines3 Zoo: python -m sb3_maml.zoo --algo maml_trpo --env ML10-train-v0
+# MAML-TRPO for the RL Baselines3 Zoo: python -m sb3_maml.app.zoo --algo maml_trpo --env ML10-train-v0
 #
 # Evaluation: the zoo's own EvalCallback (--eval-freq) scores the *unadapted* policy, which says little
 # of a meta-learner; the launcher turns it off unless --eval-freq is given, and MetaEvalCallback below

@@ -1,6 +1,0 @@
-"""``python -m sb3_maml.zoo``: the RL Baselines3 Zoo's training command line with ``maml_trpo``."""
-
-from sb3_maml.zoo import main
-
-if __name__ == "__main__":
-    main()

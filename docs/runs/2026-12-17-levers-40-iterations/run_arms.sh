@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Issue 21 section 4: the lever arms at 40 iterations, one after another; re-running resumes or skips.
+#   CODE=<a git archive export of the code> ./run_arms.sh   (runs in ~/ml10-runs/cmp40; copy finished arms here)
+# The frozen export keeps later edits away from the running processes. Arms finished so far sit beside this file.
+set -u
+CODE=${CODE:?export the code first: git archive HEAD | tar -x -C DIR, then CODE=DIR}
+PY=${PY:-/work/main/.venv/bin/python}
+OUT=${OUT:-$HOME/ml10-runs/cmp40}
+mkdir -p $OUT
+HERE=$(cd "$(dirname "$0")" && pwd)
+CLI=sb3_maml.cli; [ -d $CODE/sb3_maml/app ] && CLI=sb3_maml.app.cli  # where the CLI lives in that export
+run() {  # name seed flags...
+  local name=$1 seed=$2; shift 2
+  local dir=$OUT/$name-seed$seed
+  if [ -f $dir/model.zip ] || [ -f $HERE/$name-seed$seed/model.zip ]; then echo "skip $name-seed$seed (done)"; return; fi
+  # an arm a previous session left unfinished (its newest checkpoint, committed under partial/) resumes from there
+  if [ ! -d $dir ] && [ -d $HERE/partial/$name-seed$seed ]; then cp -r $HERE/partial/$name-seed$seed $dir; fi
+  if [ -d $dir ]; then
+    echo "$(date -u +%T) resume $dir"
+    PYTHONPATH=$CODE $PY -m $CLI train --resume $dir --no-progress-bar > $dir.resume-$(date +%s).log 2>&1
+  else
+    echo "$(date -u +%T) start $dir"
+    PYTHONPATH=$CODE $PY -m $CLI train --out $dir --preset tuned --iterations ${ITERATIONS:-40} --seed $seed --no-progress-bar "$@" > $dir.log 2>&1
+  fi
+  echo "$(date -u +%T) done $dir rc=$?"
+}
+# the two-seed pairs of the leading levers first, then the rest, then the Fisher subsample (issue 22)
+run learned-lr 1 --learn-inner-lr
+run no-adapt-log-std 1 --no-adapt-log-std
+run multitask 1 --preset multitask
+for S in 0 1; do
+  run inner-lr-0.2 $S --inner-lr 0.2
+  run inner-lr-0.05 $S --inner-lr 0.05
+  run two-steps-learned-lr $S --num-inner-steps 2 --learn-inner-lr
+done
+run fisher-5 0 --fisher-subsample 5
+run fisher-5 1 --fisher-subsample 5

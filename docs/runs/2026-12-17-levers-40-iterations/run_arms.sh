@@ -33,5 +33,9 @@ for S in 0 1; do
   run inner-lr-0.05 $S --inner-lr 0.05
   run two-steps-learned-lr $S --num-inner-steps 2 --learn-inner-lr
 done
+# the leading lever and today's tuned preset carried to 120 iterations on one seed (the paper preset's gain closed
+# only after about 120), then the Fisher subsample's learning runs (issue 22)
+ITERATIONS=120 run learned-lr-120-iterations 0 --learn-inner-lr
+ITERATIONS=120 run linear-120-iterations 0
 run fisher-5 0 --fisher-subsample 5
 run fisher-5 1 --fisher-subsample 5

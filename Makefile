@@ -10,7 +10,7 @@ TORCH_INDEX ?=
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: install run smoke random test lint
+.PHONY: install run smoke random test test-quick lint
 
 install: $(VENV)/.installed
 
@@ -37,3 +37,7 @@ lint: install
 
 test: lint
 	$(BIN)/python -m pytest
+
+# For development, not CI: the tests a change usually needs (docs/development.md); make test runs them all.
+test-quick: install
+	$(BIN)/python -m pytest -m "not slow and not ray and not render and not subprocess"

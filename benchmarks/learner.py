@@ -23,7 +23,6 @@ import time
 from typing import Any
 
 import torch as th
-from stable_baselines3.common.callbacks import CallbackList
 from stable_baselines3.common.logger import configure
 from torch.profiler import profile
 
@@ -41,8 +40,7 @@ def main() -> None:
     args = parser.parse_args()
     model = MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, n_workers=2)
     model.set_logger(configure(None, []))
-    _, callback = model._setup_learn(model.steps_per_iteration, CallbackList([]))
-    model.collect_rollouts(model.env, callback, None, model.n_steps)
+    model.collect_meta_batch()
     model.sampler.close()
     phases, state = list(model.phases), {k: v.clone() for k, v in model.policy.state_dict().items()}
     th.set_num_threads(args.threads)

@@ -94,6 +94,7 @@ def start_cluster(workers: int) -> Any:
 
 def child(workers: int, iterations: int, env_id: str, sampler: str = "process") -> None:
     import torch as th
+    from stable_baselines3.common.logger import configure
 
     from sb3_maml import MAMLTRPO
 
@@ -106,14 +107,14 @@ def child(workers: int, iterations: int, env_id: str, sampler: str = "process") 
 
         sampler_class = RaySampler
     model = MAMLTRPO("MlpPolicy", env_id, seed=0, n_workers=workers, sampler_class=sampler_class)
-    _, callback = model._setup_learn(model.steps_per_iteration * iterations, None)
+    model.set_logger(configure(None, []))
     model.sampler  # noqa: B018  # starts the workers: part of start-up
     startup = time.perf_counter() - start
     sampling, learner = [], []
     parts = {"env": 0.0, "policy": 0.0, "loop": 0.0}
     for _ in range(iterations):
         t = time.perf_counter()
-        model.collect_rollouts(model.env, callback, None, model.n_steps)
+        model.collect_meta_batch()
         sampling.append(time.perf_counter() - t)
         for phase in model.phases:
             for key in parts:

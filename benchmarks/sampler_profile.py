@@ -2,7 +2,7 @@
 
     python -m benchmarks.sampler_profile [--steps 1500] [--envs 10] [--top 0]
 
-As a worker of ``sb3_maml.sampling.workers`` collects: ``VecEnvSampler`` over a ``DummyVecEnv`` of
+As a worker of ``sb3_maml.sampling.process`` collects: ``VecEnvSampler`` over a ``DummyVecEnv`` of
 ``--envs`` Monitor-wrapped ``gym.make("ML10-train-v0")`` envs, one training task per column (spread over the
 families), ``--steps`` steps per column (150-step episodes), the paper's (100, 100) tanh policy, one torch
 thread. A first collection builds the Metaworld envs; the second, on new tasks as in the next

@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_maml.checkpoints import checkpoint_path, save_atomically, write_json_atomic
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation, evaluation_sampler, single_env
 from sb3_maml.sampling import Sampler
-from sb3_maml.validation import check_int
+from sb3_maml.validation import check_int, renamed_keyword
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -34,7 +34,7 @@ class MetaEvalCallback(BaseCallback):
     :param eval_env: the held-out meta-env (an id, env or VecEnv).
     :param eval_freq: evaluate every this many meta-iterations.
     :param n_tasks: held-out tasks per evaluation.
-    :param adaptation_steps: inner steps; "post" is after the last.
+    :param num_inner_steps: inner steps; "post" is after the last.
     :param episodes_per_step: episodes per task and phase.
     :param seed: seed of the evaluation (tasks, resets, actions).
     :param deterministic: report episodes acting with the adapted policies' means (the inner steps still
@@ -47,6 +47,7 @@ class MetaEvalCallback(BaseCallback):
         (``best_model.zip``), for early stopping as the paper suggests. Evaluate on a validation env for that (e.g.
         training tasks), never on the split you report: ``ml10-maml`` evaluates on held-out tasks and saves none.
     :param history_path: JSON file for the history.
+    :param adaptation_steps: deprecated: ``num_inner_steps``.
     """
 
     def __init__(
@@ -54,7 +55,7 @@ class MetaEvalCallback(BaseCallback):
         eval_env: gym.Env | VecEnv | str = "ML10-test-v0",
         eval_freq: int = 10,
         n_tasks: int = 10,
-        adaptation_steps: int = 1,
+        num_inner_steps: int = 1,
         episodes_per_step: int = 10,
         seed: int = 0,
         deterministic: bool = False,
@@ -62,19 +63,21 @@ class MetaEvalCallback(BaseCallback):
         best_model_save_path: str | Path | None = None,
         history_path: str | Path | None = None,
         verbose: int = 0,
+        adaptation_steps: int | None = None,
     ) -> None:
         super().__init__(verbose)
+        num_inner_steps = renamed_keyword("adaptation_steps", adaptation_steps, "num_inner_steps", num_inner_steps)
         for name, value in (
             ("eval_freq", eval_freq),
             ("n_tasks", n_tasks),
-            ("adaptation_steps", adaptation_steps),
+            ("num_inner_steps", num_inner_steps),
             ("episodes_per_step", episodes_per_step),
         ):
             check_int(name, value)
         self.eval_env_spec = eval_env
         self.eval_freq = eval_freq
         self.n_tasks = n_tasks
-        self.adaptation_steps = adaptation_steps
+        self.num_inner_steps = num_inner_steps
         self.episodes_per_step = episodes_per_step
         self.seed = seed
         self.deterministic = deterministic
@@ -117,7 +120,7 @@ class MetaEvalCallback(BaseCallback):
         result = evaluate_adaptation(
             meta_model(self),
             self._eval_env,
-            self.adaptation_steps,
+            self.num_inner_steps,
             self.episodes_per_step,
             self.n_tasks,
             self.seed,

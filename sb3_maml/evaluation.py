@@ -11,7 +11,7 @@ Beside each column's sampled success, a result holds what tells adapting to the 
 inner step moves ``log_std`` too): the policy's mean action standard deviation (:attr:`AdaptationResult.action_std`)
 and the success of its mean actions on the same reset (:attr:`AdaptationResult.mean_action_success`).
 
-Counting differs from ``metaworld.evaluation.metalearning_evaluation`` (see :mod:`sb3_maml.metaworld`):
+Counting differs from ``metaworld.evaluation.metalearning_evaluation`` (see :mod:`sb3_maml.metaworld_agent`):
 there, success is tallied per family until each family has its episodes, so envs whose episodes end
 early (it turns on ``terminate_on_success``) reset and are counted again, biasing success upwards. Here
 every task contributes exactly its own episodes: one column of the VecEnv per task, a fixed number of
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -35,9 +36,7 @@ from stable_baselines3.common.utils import check_for_correct_spaces
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml.adaptation import Params
-from sb3_maml.global_state import preserved_global_rngs
-from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
-from sb3_maml.protocols import (
+from sb3_maml.evaluation_protocols import (
     METAWORLD_PLUS_EPISODES,
     PROTOCOLS,
     Columns,
@@ -46,10 +45,12 @@ from sb3_maml.protocols import (
     metaworld_plus_rollouts,
     phase_seed,
 )
+from sb3_maml.global_state import preserved_global_rngs
+from sb3_maml.meta_env import check_meta_vec_env, env_factory, episode_limit, meta_vec_env
 from sb3_maml.sampling import Rollouts, Sampler, VecEnvSampler, make_sampler
 from sb3_maml.sampling.base import keep_going
 from sb3_maml.task_stream import sample_eval_tasks
-from sb3_maml.validation import check_int
+from sb3_maml.validation import check_int, renamed_keyword
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
@@ -86,8 +87,15 @@ class AdaptationResult:
     mean_action_success: np.ndarray | None = None
 
     @property
-    def adaptation_steps(self) -> int:
+    def num_inner_steps(self) -> int:
+        """K: the inner steps evaluated (columns 0..K)."""
         return int(self.returns.shape[1]) - 1
+
+    @property
+    def adaptation_steps(self) -> int:
+        """Deprecated: :attr:`num_inner_steps`."""
+        warnings.warn("AdaptationResult.adaptation_steps is deprecated: use num_inner_steps", DeprecationWarning, 2)
+        return self.num_inner_steps
 
     def column_mean(self, values: np.ndarray, step: int = -1) -> float:
         """The mean of column ``step`` of a (n_tasks, K + 1) array over the tasks, or, where the protocol says so
@@ -127,7 +135,7 @@ class AdaptationResult:
             "success": self.success.tolist(),
             "episodes": self.episodes.tolist(),
             "episodes_per_step": self.episodes_per_step,
-            "adaptation_steps": self.adaptation_steps,
+            "adaptation_steps": self.num_inner_steps,
             "seed": self.seed,
             "deterministic": self.deterministic,
             "action_std": None if self.action_std is None else self.action_std.tolist(),
@@ -196,11 +204,12 @@ def adaptation_rollouts(
     model: MAMLTRPO,
     tasks: Sequence[Any],
     env: GymEnv | str | None = None,
-    num_steps: int | None = None,
+    num_inner_steps: int | None = None,
     n_steps: int | None = None,
     seed: int | None = None,
     deterministic: bool = False,
     sampler: Sampler | None = None,
+    num_steps: int | None = None,
 ) -> tuple[list[Rollouts], Params]:
     """Adapt ``model`` to ``tasks`` as in training, without training: collect, step, collect again, ...
 
@@ -209,7 +218,7 @@ def adaptation_rollouts(
     :param tasks: tasks of the env (e.g. from ``env.unwrapped.sample_tasks``).
     :param env: the meta-env to run them on (an id, an env or a VecEnv); default: the training env. An id or an
         env is stepped by a sampler of the model's kind (:func:`evaluation_sampler`), a VecEnv in this process.
-    :param num_steps: inner steps (default the model's ``reported_steps``: its ``num_inner_steps``, 1 for the
+    :param num_inner_steps: inner steps (default the model's ``reported_steps``: its ``num_inner_steps``, 1 for the
         multi-task control).
     :param n_steps: steps per task and phase (default: the model's ``n_steps``).
     :param seed: seed of the envs' resets and the action noise (phase k uses :func:`phase_seed`);
@@ -217,14 +226,16 @@ def adaptation_rollouts(
     :param deterministic: return, for each number of steps k, ``n_steps`` steps acting with the mode of the
         policy after k steps (the Gaussian's mean), from the same resets as phase k. The inner steps still adapt
         on sampled episodes, collected besides (a policy gradient needs sampled actions).
-    :return: the rollouts before adaptation and after each step (``num_steps + 1`` of them; sampled, or
-        deterministic with ``deterministic``), and the final adapted parameters, batched over the tasks.
     :param sampler: collect with this sampler (e.g. one kept across evaluations); ``env`` is then ignored.
+    :param num_steps: deprecated: ``num_inner_steps``.
+    :return: the rollouts before adaptation and after each step (``num_inner_steps + 1`` of them; sampled, or
+        deterministic with ``deterministic``), and the final adapted parameters, batched over the tasks.
     """
+    num_inner_steps = renamed_keyword("num_steps", num_steps, "num_inner_steps", num_inner_steps)
     steps = n_steps or model.n_steps
     seed = evaluation_seed(model, seed)
     columns = adaptation_columns(
-        model, tasks, env, num_steps, steps, seed, deterministic, sampler, steps if deterministic else None
+        model, tasks, env, num_inner_steps, steps, seed, deterministic, sampler, steps if deterministic else None
     )
     return columns.reported, columns.params[-1]
 
@@ -248,11 +259,11 @@ def adaptation_columns(
     sampler: Sampler | None = None,
     mean_action_steps: int | None = None,
 ) -> Columns:
-    """The ``"ours"`` protocol's columns (:class:`~sb3_maml.protocols.Columns`): column k reports the ``n_steps``
-    sampled steps per task that inner step k + 1 adapts on (the last column: after the last step), or with
+    """The ``"ours"`` protocol's columns (:class:`~sb3_maml.evaluation_protocols.Columns`): column k reports the
+    ``n_steps`` sampled steps per task that inner step k + 1 adapts on (the last column: after the last step), or with
     ``deterministic`` the ``mean_action_steps`` steps acting with the mean from the same resets. With
     ``mean_action_steps`` (required with ``deterministic``), every column also collects that many steps acting
-    with the mean (:attr:`~sb3_maml.protocols.Columns.mean_action`). ``env`` and ``sampler`` as for
+    with the mean (:attr:`~sb3_maml.evaluation_protocols.Columns.mean_action`). ``env`` and ``sampler`` as for
     :func:`adaptation_rollouts`."""
     if deterministic and mean_action_steps is None:
         raise ValueError("a deterministic evaluation needs mean_action_steps, the steps of its reported columns")
@@ -311,7 +322,7 @@ def adapted_policy(model: MAMLTRPO, params: Params, task_index: int = 0) -> Acto
 def evaluate_adaptation(
     model: MAMLTRPO,
     env: gym.Env | VecEnv | str,
-    adaptation_steps: int = 3,
+    num_inner_steps: int = 3,
     episodes_per_step: int = 10,
     n_tasks: int = 10,
     seed: int | None = 0,
@@ -320,8 +331,9 @@ def evaluate_adaptation(
     sampler: Sampler | None = None,
     protocol: str = "ours",
     mean_action_episodes: bool = True,
+    adaptation_steps: int | None = None,
 ) -> AdaptationResult:
-    """Adapt ``model`` to ``n_tasks`` tasks of ``env`` for 0..``adaptation_steps`` inner steps.
+    """Adapt ``model`` to ``n_tasks`` tasks of ``env`` for 0..``num_inner_steps`` inner steps.
 
     Deterministic for a seed (tasks, env resets and action sampling); training's global RNGs are left as
     they were. The model's inner step (``inner_lr``, baseline, normalisation) is used unchanged.
@@ -356,10 +368,12 @@ def evaluate_adaptation(
         from the same reset as the column's reported episodes, for :attr:`AdaptationResult.mean_action_success`
         (with ``episodes_per_step`` episodes per column, 1/``episodes_per_step`` more env steps; a deterministic
         evaluation has it for free). :attr:`AdaptationResult.action_std` is recorded either way (it costs no step).
+    :param adaptation_steps: deprecated: ``num_inner_steps``.
     """
+    num_inner_steps = renamed_keyword("adaptation_steps", adaptation_steps, "num_inner_steps", num_inner_steps)
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {protocol!r}")
-    check_int("adaptation_steps", adaptation_steps, minimum=0)
+    check_int("num_inner_steps", num_inner_steps, minimum=0)
     check_int("episodes_per_step", episodes_per_step)
     check_int("n_tasks", n_tasks)
     n_tasks = len(tasks) if tasks is not None else n_tasks
@@ -372,7 +386,7 @@ def evaluate_adaptation(
         if protocol == "metaworld_plus":  # in this process
             vec_env = target if isinstance(target, VecEnv) else meta_vec_env(target, len(chosen))
             columns = metaworld_plus_rollouts(
-                model, chosen, vec_env, adaptation_steps, seed, deterministic, mean_action_episodes=mean_action_episodes
+                model, chosen, vec_env, num_inner_steps, seed, deterministic, mean_action_episodes=mean_action_episodes
             )
             episodes_per_step = METAWORLD_PLUS_EPISODES["evaluation_episodes"]
         else:
@@ -381,7 +395,7 @@ def evaluate_adaptation(
                 model,
                 chosen,
                 target,
-                adaptation_steps,
+                num_inner_steps,
                 episodes_per_step * limit,
                 seed,
                 deterministic,
@@ -444,8 +458,7 @@ def untrained_model(model: MAMLTRPO, init_seed: int | None = None, keep_value_ne
     buffer.seek(0)
     with preserved_global_rngs():
         clone = type(model).load(buffer, device=model.device)
-        clone.seed = init_seed
-        clone._setup_model()  # a new policy of the same architecture, from init_seed
+        clone.reinitialise(init_seed)  # a new policy of the same architecture
     if keep_value_network:
         actor = set(model.actor_parameter_names)
         trained = dict(model.policy.named_parameters())
@@ -460,7 +473,7 @@ def _init_seed(model: MAMLTRPO, init_seed: int | None) -> int:
     return (model.seed if model.seed is not None else 0) if init_seed is None else init_seed
 
 
-def describe_untrained_baseline(model: MAMLTRPO, init_seed: int | None = None, keep_value_network: bool = True) -> str:
+def describe_untrained(model: MAMLTRPO, init_seed: int | None = None, keep_value_network: bool = True) -> str:
     """One sentence saying exactly what :func:`untrained_model` of ``model`` is (for results.md)."""
     if model.baseline == "linear":
         critic = "both adapt with a per-task linear feature baseline refitted on each task's data"
@@ -480,7 +493,7 @@ def describe_untrained_baseline(model: MAMLTRPO, init_seed: int | None = None, k
     )
 
 
-def evaluate_untrained_baseline(
+def evaluate_untrained(
     model: MAMLTRPO,
     env: gym.Env | VecEnv | str,
     init_seed: int | None = None,
@@ -489,12 +502,26 @@ def evaluate_untrained_baseline(
 ) -> AdaptationResult:
     """:func:`evaluate_adaptation` of :func:`untrained_model`: same architecture, same adaptation, same critic.
 
-    The result's ``extra["untrained_baseline"]`` says what the baseline is (:func:`describe_untrained_baseline`).
+    The result's ``extra["untrained_baseline"]`` says what the untrained model is (:func:`describe_untrained`).
     With ``seed=None``, the n-th such evaluation of ``model`` uses the seed of its n-th seed-less
     :func:`evaluate_adaptation` (:func:`evaluation_seed`): evaluated in turn, both arms get the same tasks.
     """
     if "seed" in kwargs:
         kwargs = {**kwargs, "seed": evaluation_seed(model, kwargs["seed"], "untrained_baseline")}
     result = evaluate_adaptation(untrained_model(model, init_seed, keep_value_network), env, **kwargs)
-    result.extra["untrained_baseline"] = describe_untrained_baseline(model, init_seed, keep_value_network)
+    result.extra["untrained_baseline"] = describe_untrained(model, init_seed, keep_value_network)
     return result
+
+
+def evaluate_untrained_baseline(
+    model: MAMLTRPO, env: gym.Env | VecEnv | str, *args: Any, **kwargs: Any
+) -> AdaptationResult:
+    """Deprecated: :func:`evaluate_untrained` ("baseline" is the advantage baseline's word)."""
+    warnings.warn("evaluate_untrained_baseline is deprecated: use evaluate_untrained", DeprecationWarning, 2)
+    return evaluate_untrained(model, env, *args, **kwargs)
+
+
+def describe_untrained_baseline(model: MAMLTRPO, *args: Any, **kwargs: Any) -> str:
+    """Deprecated: :func:`describe_untrained`."""
+    warnings.warn("describe_untrained_baseline is deprecated: use describe_untrained", DeprecationWarning, 2)
+    return describe_untrained(model, *args, **kwargs)

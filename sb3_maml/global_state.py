@@ -92,8 +92,9 @@ code by the CPU it runs on is held to one path that every such CPU has. The libr
 they load, so they must be in the environment before Python starts (``export`` them, or pass
 :func:`portable_numerics_env` to a subprocess); setting them in ``os.environ`` after ``import torch`` does
 nothing. A parallel sampler's outer step uses every usable core (torch threads), so the same bits also need the
-same number of usable cores (``taskset -c 0`` for one). The cost, and what else is and is not bitwise: README,
-"Reproducibility across machines"."""
+same number of usable cores (``taskset -c 0`` for one). The cost, and what else is and is not bitwise:
+docs/guide/reproducibility.md.
+"""
 
 
 def portable_numerics_env(base: dict[str, str] | None = None) -> dict[str, str]:

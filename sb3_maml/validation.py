@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
@@ -27,3 +28,16 @@ def check_int(name: str, value: Any, minimum: int = 1, none: str | None = None) 
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         allowed = f"None ({none}) or an integer" if none is not None else "an integer"
         raise ValueError(f"{name} must be {allowed} >= {minimum}, got {value!r}")
+
+
+def renamed_keyword(old: str, value: Any, new: str, current: Any) -> Any:
+    """The value of a keyword argument renamed from ``old`` to ``new``: ``value`` if the caller still passed it by
+    its old name (with a DeprecationWarning that names the new one), else ``current``; for one release.
+
+    >>> renamed_keyword("adaptation_steps", None, "num_inner_steps", 3)
+    3
+    """
+    if value is None:
+        return current
+    warnings.warn(f"{old}= is deprecated: use {new}=", DeprecationWarning, stacklevel=3)
+    return value

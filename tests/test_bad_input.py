@@ -17,7 +17,7 @@ from sb3_maml.app import hub
 from sb3_maml.app.cli import main
 from sb3_maml.app.experiment import ExperimentConfig
 from sb3_maml.evaluation import evaluate_adaptation
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 TABLE = Path(__file__).parents[1] / "docs" / "errors.md"
 

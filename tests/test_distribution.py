@@ -19,6 +19,8 @@ import pytest
 import ml10_gym
 from sb3_maml.app.cli import main
 
+pytestmark = pytest.mark.subprocess
+
 tomllib = pytest.importorskip("tomllib", reason="tomllib is Python 3.11's")
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,5 @@
-"""scripts/baseline_table.py: the comparison table of issue 13, read from run directories."""
+"""scripts/: baseline_table.py (the comparison table of issue 13, read from run directories) and griffe_rst.py (the
+API reference's docstring rewrite)."""
 
 from __future__ import annotations
 
@@ -62,3 +63,21 @@ def test_an_arm_is_named_by_what_differs_from_the_paper_configuration() -> None:
     )
     assert table.arm({"baseline": "value", "num_inner_steps": 1, "preset": "paper"}) == "paper"
     assert table.arm({"num_inner_steps": 0, "baseline": "linear"}) == "baseline=linear num_inner_steps=0"
+
+
+def test_the_api_references_docstring_rewrite_fences_doctests_and_turns_roles_into_code() -> None:
+    rst = script("griffe_rst")
+    text = "Summary.\n\n>>> f([1, 2])\n[1, 2]\n\nSee :func:`~a.b.f` and :class:`a.B`::\n\n    literal"
+    assert rst.rst_to_markdown(text).split("\n") == [
+        "Summary.",
+        "",
+        "```pycon",
+        ">>> f([1, 2])",
+        "[1, 2]",
+        "```",
+        "",
+        "See `f` and `a.B`:",
+        "",
+        "    literal",
+    ]
+    assert rst.rst_to_markdown(">>> 1\n1").endswith("```")  # an example that ends the docstring is closed too

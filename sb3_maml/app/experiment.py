@@ -33,10 +33,10 @@ from sb3_maml.checkpoints import (
     truncated_history,
     write_json_atomic,
 )
-from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained_baseline, evaluation_sampler
+from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained, evaluation_sampler
+from sb3_maml.evaluation_protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.maml_trpo.hyperparameters import reported_steps
-from sb3_maml.protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
 from sb3_maml.validation import check_int
 
@@ -275,7 +275,7 @@ def train(
         gym.make(config.eval_env, max_episode_steps=config.max_episode_steps),
         eval_freq=config.eval_freq,
         n_tasks=config.eval_tasks,
-        adaptation_steps=config.reported_steps,
+        num_inner_steps=config.reported_steps,
         episodes_per_step=config.eval_episodes,
         seed=seed,
         deterministic=config.deterministic_eval,
@@ -304,7 +304,7 @@ def final_evaluation(
     adaptation on training tasks; written to ``out/final_evaluation.json``."""
     test_env = gym.make(config.eval_env, max_episode_steps=config.max_episode_steps)
     common: dict[str, Any] = {
-        "adaptation_steps": config.final_adaptation_steps,
+        "num_inner_steps": config.final_adaptation_steps,
         "episodes_per_step": config.eval_episodes,
         "n_tasks": config.final_test_tasks,
         "seed": seed,
@@ -340,7 +340,7 @@ def _maml_and_baseline(model: MAMLTRPO, env: gym.Env, kwargs: dict[str, Any]) ->
     with contextlib.closing(evaluation_sampler(model, env)) as sampler:
         return {
             "maml": evaluate_adaptation(model, env, sampler=sampler, **kwargs).to_dict(),
-            "baseline": evaluate_untrained_baseline(model, env, sampler=sampler, **kwargs).to_dict(),
+            "baseline": evaluate_untrained(model, env, sampler=sampler, **kwargs).to_dict(),
         }
 
 

@@ -244,7 +244,7 @@ def adaptation_video(
     task = get_task(family, task_index, benchmark_seed)
     adapt_env = gym.make(f"ML10-{family}-v0", max_episode_steps=max_episode_steps)
     try:
-        _, params = adaptation_rollouts(model, [task], env=adapt_env, num_steps=steps, seed=seed)
+        _, params = adaptation_rollouts(model, [task], env=adapt_env, num_inner_steps=steps, seed=seed)
     finally:
         adapt_env.close()
     policies = [(0, model.policy), (steps, model.adapted_policy(params, task_index=0))]

@@ -6,7 +6,6 @@ import io
 import pathlib
 import time
 import warnings
-from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -16,7 +15,6 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
-from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -25,6 +23,8 @@ from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
 from sb3_maml.checkpoints import load_intact
 from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached, torch_threads
+from sb3_maml.maml_trpo import step_sizes
+from sb3_maml.maml_trpo.deprecated import DeprecatedMethods
 from sb3_maml.maml_trpo.hyperparameters import (
     PAPER_ITERATIONS,
     PAPER_POLICY_KWARGS,
@@ -41,7 +41,7 @@ from sb3_maml.task_stream import TaskStream
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
 
-class MAMLTRPO(OnPolicyAlgorithm):
+class MAMLTRPO(DeprecatedMethods, OnPolicyAlgorithm):
     """Model-Agnostic Meta-Learning with a TRPO outer update; the defaults are the paper's ML10 configuration.
 
     One meta-iteration is one ``collect_rollouts`` and one ``train`` (:mod:`sb3_maml.maml_trpo` has the steps and
@@ -60,11 +60,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         the same policy, baseline and outer step on the tasks' data, with no inner step), which can still be
         evaluated after inner steps of size ``inner_lr``.
     :param learn_inner_lr: meta-learn the inner step sizes with the initialisation (Meta-SGD, Li et al. 2017): one
-        positive step size per adapted parameter tensor and inner step (per-layer per-step rates, Antoniou et al.
-        2019), starting at ``inner_lr`` and stepped by the outer TRPO update through the adaptation
-        (:attr:`inner_step_sizes`). Per tensor, not per parameter: a dozen meta-parameters instead of doubling the
-        policy's (the outer step's conjugate gradient has 10 iterations and its Fisher is estimated from noisy
-        returns), as MAML++ found per-layer rates enough.
+        positive step size per adapted parameter tensor and inner step (Antoniou et al. 2019), starting at
+        ``inner_lr`` (:attr:`inner_step_sizes`; why per tensor: docs/guide/options.md).
     :param first_order: first-order MAML (the inner gradient is held constant in the outer step).
     :param adapt_log_std: whether the inner step adapts the Gaussian policy's ``log_std``.
     :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
@@ -84,9 +81,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
     :param normalize_advantage: normalise advantages per task (inner and outer steps).
     :param n_workers: sampler processes (default: the usable cores; 1, or a VecEnv that is not a DummyVecEnv:
-        this process). Rollouts do not depend on it; the outer step runs on all usable cores with worker
-        processes or Ray and on this process's torch threads in-process, which at the paper's batch sizes
-        rounds differently in the last bits (``benchmarks/README.md``).
+        this process). Rollouts do not depend on it (docs/guide/reproducibility.md says what does).
     :param sampler_class: the sampling backend (:class:`sb3_maml.sampling.Sampler`, e.g.
         :class:`~sb3_maml.sampling.RaySampler`); None: worker processes with ``n_workers`` > 1, else in-process.
     :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).
@@ -210,6 +205,11 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self._task_stream = TaskStream(self.seed)
         self._sampler: Sampler | None = None  # built on first use: worker processes start then
 
+    def reinitialise(self, seed: int) -> None:
+        """Rebuild the networks as at construction, from ``seed`` (the task stream stays the model's)."""
+        self.seed = seed
+        self._setup_model()
+
     @property
     def sampler(self) -> Sampler:
         """The backend that collects meta-batches on the training env, built on first use
@@ -233,7 +233,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
-        return state_dicts, [*variables, "log_inner_lr"] if self.log_inner_lr is not None else variables
+        return state_dicts, [*variables, step_sizes.VARIABLE] if self.log_inner_lr is not None else variables
 
     def set_parameters(
         self,
@@ -246,29 +246,16 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
         :raises ValueError: if the file's step sizes have another shape (other inner steps or adapted tensors)."""
         super().set_parameters(load_path_or_dict, exact_match, device)  # type: ignore[arg-type]
-        if self.log_inner_lr is None or isinstance(load_path_or_dict, dict):
-            return
-        if isinstance(load_path_or_dict, io.BufferedIOBase):
-            load_path_or_dict.seek(0)
-        _, _, variables = load_from_zip_file(load_path_or_dict, device=device, load_data=False)
-        saved = (variables or {}).get("log_inner_lr")
-        if saved is None:
-            return
-        if saved.shape != self.log_inner_lr.shape:
-            raise ValueError(
-                f"the file's learned step sizes have shape {tuple(saved.shape)} (inner steps, adapted tensors); this "
-                f"model's have {tuple(self.log_inner_lr.shape)}"
-            )
-        self.log_inner_lr.data = saved.data.to(self.log_inner_lr.device)
+        if self.log_inner_lr is not None and not isinstance(load_path_or_dict, dict):
+            step_sizes.restore_saved(self.log_inner_lr, load_path_or_dict, device)
 
     @property
     def inner_step_sizes(self) -> list[dict[str, float]]:
         """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
         ``learn_inner_lr``); evaluations with more steps than were trained use the last step's."""
-        if self.log_inner_lr is None:
-            return [dict.fromkeys(self._adapted_names, self.inner_lr) for _ in range(self.num_inner_steps)]
-        sizes = self.log_inner_lr.detach().exp().cpu().tolist()
-        return [dict(zip(self._adapted_names, row, strict=True)) for row in sizes]
+        return step_sizes.step_sizes_by_name(
+            self.log_inner_lr, self._adapted_names, self.inner_lr, self.num_inner_steps
+        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler", "_phases", "_progress_bar"]
@@ -336,6 +323,17 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self.logger.record(f"time/sample_{part}_s", sum(p.rollouts.seconds.get(part, 0.0) for p in self._phases))
         self.logger.record("time/sampler_restarts", self.sampler.restarts)
         return True
+
+    def collect_meta_batch(self, callback: MaybeCallback = None) -> tuple[PhaseBatch, ...]:
+        """Collect one meta-batch outside :meth:`learn` (to inspect it, or to time :meth:`train` on it): the logger
+        and callbacks are set up as ``learn`` sets them up, the env steps count towards ``num_timesteps``.
+
+        :return: :attr:`phases` (empty if a callback stopped the collection); :meth:`train` takes the outer step."""
+        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+        _, callback = self._setup_learn(self.steps_per_iteration, callback, reset_num_timesteps=False)
+        if not self.collect_rollouts(self.env, callback, None, self.n_steps):
+            self._phases = []
+        return self.phases
 
     def _step_hook(self, callback: BaseCallback) -> Any:
         def on_step(n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
@@ -410,28 +408,6 @@ class MAMLTRPO(OnPolicyAlgorithm):
         if count:
             self.skipped_updates += count
             warnings.warn(message, RuntimeWarning, stacklevel=4)
-
-    def adaptation_rollouts(
-        self,
-        tasks: Sequence[Any],
-        env: GymEnv | str | None = None,
-        num_steps: int | None = None,
-        n_steps: int | None = None,
-        seed: int | None = None,
-        deterministic: bool = False,
-    ) -> tuple[list[Rollouts], Params]:
-        """Deprecated: :func:`sb3_maml.evaluation.adaptation_rollouts` ``(model, tasks, ...)``, which this calls.
-
-        Evaluation is a layer above the algorithm (as SB3's ``evaluate_policy``); this alias stays for one release.
-        """
-        warnings.warn(
-            "MAMLTRPO.adaptation_rollouts is deprecated: use sb3_maml.evaluation.adaptation_rollouts(model, ...)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        from sb3_maml import evaluation  # the one import of a layer above: the deprecated alias (setup.cfg)
-
-        return evaluation.adaptation_rollouts(self, tasks, env, num_steps, n_steps, seed, deterministic)
 
     def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
         """A copy of the policy with one task's adapted ``params`` (batched over tasks, as :meth:`adapt` gives them):

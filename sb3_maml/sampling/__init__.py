@@ -4,8 +4,8 @@
 from sb3_maml.sampling.base import Rollouts, Sampler, StepHook, StopCollection
 from sb3_maml.sampling.choice import make_sampler, training_sampler, vec_env_factory
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
+from sb3_maml.sampling.process import ProcessSampler, SamplerError, usable_cores
 from sb3_maml.sampling.ray import RaySampler
-from sb3_maml.sampling.workers import ProcessSampler, SamplerError, usable_cores
 
 __all__ = [
     "LocalSampler",

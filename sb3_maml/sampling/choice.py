@@ -12,7 +12,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 from sb3_maml.meta_env import env_factory
 from sb3_maml.sampling.base import Sampler
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
-from sb3_maml.sampling.workers import EnvFactory, ProcessSampler
+from sb3_maml.sampling.process import EnvFactory, ProcessSampler
 
 
 def make_sampler(

@@ -190,7 +190,7 @@ class LocalSampler:
 
     The envs are built from ``env_factory`` on first use (each wrapped in SB3's ``Monitor``) and kept across
     calls, so constructing the sampler costs nothing. It is what runs inside each worker process of
-    :class:`~sb3_maml.sampling.workers.ProcessSampler` too, so both give the same rollouts.
+    :class:`~sb3_maml.sampling.process.ProcessSampler` too, so both give the same rollouts.
 
     :param env_factory: builds one fresh meta-env.
     :param policy: the SB3 policy whose architecture the parameters fill.

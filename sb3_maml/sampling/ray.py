@@ -7,7 +7,7 @@ store; per call the batched parameters are put there once and each actor reads i
 batched (:class:`~sb3_maml.sampling.local.LocalSampler`, as the worker processes do) and sends its rollouts
 back, with the step hook's calls recorded (:class:`~sb3_maml.sampling.base.RecordedSteps`). Task i of a call
 draws from streams seeded ``seed + i`` wherever it runs, so rollouts, episode returns and successes are bitwise
-those of :class:`~sb3_maml.sampling.local.LocalSampler` and :class:`~sb3_maml.sampling.workers.ProcessSampler`
+those of :class:`~sb3_maml.sampling.local.LocalSampler` and :class:`~sb3_maml.sampling.process.ProcessSampler`
 for any number of actors; SB3 callbacks see the same ``on_step`` calls with the same infos (all but ``Monitor``'s
 wall-clock ``episode["t"]``), replayed once a call's rollouts have arrived.
 
@@ -52,7 +52,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from sb3_maml.adaptation import Params
 from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.local import LocalSampler
-from sb3_maml.sampling.workers import EnvFactory
+from sb3_maml.sampling.process import EnvFactory
 from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)

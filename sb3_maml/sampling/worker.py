@@ -1,4 +1,4 @@
-"""What a :class:`~sb3_maml.sampling.workers.ProcessSampler` worker runs: ``python -m sb3_maml.sampling.worker FD``.
+"""What a :class:`~sb3_maml.sampling.process.ProcessSampler` worker runs: ``python -m sb3_maml.sampling.worker FD``.
 
 It imports this package and nothing of the user's: the user's script is never re-run, guarded or not. Over the
 connection on file descriptor ``FD`` it says ``hello`` once imported; the parent then sends its ``sys.path`` and a

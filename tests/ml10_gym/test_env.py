@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ml10_gym
-from tests.ml10_gym.conftest import assert_bitwise_equal, scripted_action
+from tests.helpers import assert_bitwise_equal, scripted_action
 
 IDS = ml10_gym.env_ids()
 

@@ -14,7 +14,7 @@ import pytest
 
 import ml10_gym
 from ml10_gym.pool import EnvPool
-from tests.ml10_gym.conftest import assert_bitwise_equal
+from tests.helpers import assert_bitwise_equal
 
 COLUMNS = 6
 STEPS = 12

@@ -41,6 +41,7 @@ def test_split_ids_mix_their_families() -> None:
     assert gym.make("ML10-test-v0").unwrapped.families == ml10_gym.TEST_TASKS
 
 
+@pytest.mark.subprocess
 def test_module_prefix_registers_without_prior_import() -> None:
     code = (
         "import gymnasium as gym, sys\n"

@@ -10,6 +10,8 @@ import pytest
 
 from ml10_gym.rendering import OFFSCREEN_BACKENDS, backend_loads
 
+pytestmark = pytest.mark.render
+
 CODE = """
 import os, gymnasium as gym, ml10_gym
 env = gym.make("ML10-door-close-v0", render_mode="rgb_array", width=64, height=48)

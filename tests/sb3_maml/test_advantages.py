@@ -10,7 +10,7 @@ from sb3_maml import MAMLTRPO
 from sb3_maml.advantages import make_phase_batch
 from sb3_maml.baselines import discounted_returns, episode_clock, fit_linear_baseline, fit_value_mlp
 from sb3_maml.sampling import Rollouts
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 EPISODES = [[6, 9, 5], [12, 8]]
 """Episode lengths of each of two tasks over 20 steps: task 0 has 3 episodes, task 1 has 2 (more steps than

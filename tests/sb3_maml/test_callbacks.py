@@ -10,7 +10,7 @@ from stable_baselines3.common.logger import configure
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.callbacks import MetaEvalCallback
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 def test_evaluates_every_eval_freq_iterations_and_keeps_history(tmp_path: Path) -> None:
@@ -65,7 +65,7 @@ def test_deterministic_evaluations_are_recorded_as_such_when_asked(tmp_path: Pat
     assert json.loads((tmp_path / "h.json").read_text())[0]["result"]["deterministic"] is True
 
 
-@pytest.mark.parametrize("kwargs", [{"eval_freq": 0}, {"n_tasks": 0}, {"adaptation_steps": 0}])
+@pytest.mark.parametrize("kwargs", [{"eval_freq": 0}, {"n_tasks": 0}, {"num_inner_steps": 0}])
 def test_callback_refuses_a_count_when_below_one(kwargs: dict) -> None:
     with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be an integer >= 1, got 0"):
         MetaEvalCallback(point_nav(), **kwargs)

@@ -161,6 +161,7 @@ def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: py
     assert "no run directory" in caplog.text
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"]])
 def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
     argv = [sys.executable, "-m", "sb3_maml.app.cli", *command, "--help"]

@@ -18,11 +18,11 @@ from sb3_maml.evaluation import (
     AdaptationResult,
     adaptation_rollouts,
     evaluate_adaptation,
-    evaluate_untrained_baseline,
+    evaluate_untrained,
     untrained_model,
 )
 from sb3_maml.task_stream import TaskStream
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 @pytest.fixture(scope="module")
@@ -40,27 +40,27 @@ def trained_with_value_net() -> MAMLTRPO:
 
 
 def test_shapes_and_column_zero_is_before_adaptation(trained: MAMLTRPO) -> None:
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=3, episodes_per_step=2, n_tasks=5, seed=3)
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=3, episodes_per_step=2, n_tasks=5, seed=3)
     assert result.returns.shape == result.success.shape == result.episodes.shape == (5, 4)
     assert result.task_names == ["point-nav"] * 5
     assert (result.episodes == 2).all()  # every task counts exactly its own episodes
-    unadapted = evaluate_adaptation(trained, point_nav(), adaptation_steps=0, episodes_per_step=2, n_tasks=5, seed=3)
+    unadapted = evaluate_adaptation(trained, point_nav(), num_inner_steps=0, episodes_per_step=2, n_tasks=5, seed=3)
     np.testing.assert_array_equal(unadapted.returns[:, 0], result.returns[:, 0])
 
 
 def test_three_steps_raise_the_return_when_the_inner_step_descends_the_loss(trained: MAMLTRPO) -> None:
     # 16 tasks x 8 episodes: the gain of 3 steps (0.7-1.2 over seeds 3-10) stands well above the noise; an
     # inner step of the wrong sign loses 0.9-1.4 on the same seeds.
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=3, episodes_per_step=8, n_tasks=16, seed=3)
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=3, episodes_per_step=8, n_tasks=16, seed=3)
     assert result.mean_return(3) > result.mean_return(0) + 0.3
     assert (result.returns[:, 3] > result.returns[:, 0]).mean() >= 0.75  # most tasks gain, not a few outliers
 
 
 def test_deterministic_columns_act_with_the_mean_while_the_steps_adapt_on_sampled_episodes(trained: MAMLTRPO) -> None:
     tasks = point_nav().unwrapped.sample_tasks(3)
-    sampled, params = adaptation_rollouts(trained, tasks, point_nav(), num_steps=2, n_steps=20, seed=5)
+    sampled, params = adaptation_rollouts(trained, tasks, point_nav(), num_inner_steps=2, n_steps=20, seed=5)
     greedy, greedy_params = adaptation_rollouts(
-        trained, tasks, point_nav(), num_steps=2, n_steps=20, seed=5, deterministic=True
+        trained, tasks, point_nav(), num_inner_steps=2, n_steps=20, seed=5, deterministic=True
     )
     for name, value in params.items():  # the same sampled data, hence the same adapted parameters
         assert th.equal(greedy_params[name], value), name
@@ -75,9 +75,9 @@ def test_deterministic_columns_act_with_the_mean_while_the_steps_adapt_on_sample
     np.testing.assert_array_equal(sampled[0].observations[:, 0], greedy[0].observations[:, 0])  # same resets
 
     result = evaluate_adaptation(
-        trained, point_nav(), adaptation_steps=2, episodes_per_step=2, n_tasks=3, seed=5, deterministic=True
+        trained, point_nav(), num_inner_steps=2, episodes_per_step=2, n_tasks=3, seed=5, deterministic=True
     )
-    stochastic = evaluate_adaptation(trained, point_nav(), adaptation_steps=2, episodes_per_step=2, n_tasks=3, seed=5)
+    stochastic = evaluate_adaptation(trained, point_nav(), num_inner_steps=2, episodes_per_step=2, n_tasks=3, seed=5)
     assert result.deterministic and not stochastic.deterministic
     assert not np.allclose(result.returns, stochastic.returns)
     assert AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict()))).deterministic
@@ -86,9 +86,9 @@ def test_deterministic_columns_act_with_the_mean_while_the_steps_adapt_on_sample
 def test_deterministic_for_a_seed_and_leaves_training_rngs_alone(trained: MAMLTRPO) -> None:
     state = th.get_rng_state()
     np_state = np.random.get_state()[1].copy()  # noqa: NPY002  # the global SB3 seeds
-    a = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
-    b = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
-    c = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, n_tasks=4, seed=8)
+    a = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
+    b = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=2, n_tasks=4, seed=7)
+    c = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=2, n_tasks=4, seed=8)
     np.testing.assert_array_equal(a.returns, b.returns)
     assert not np.array_equal(a.returns, c.returns)
     assert th.equal(th.get_rng_state(), state)
@@ -96,10 +96,10 @@ def test_deterministic_for_a_seed_and_leaves_training_rngs_alone(trained: MAMLTR
 
 
 def test_result_round_trips_through_json(trained: MAMLTRPO) -> None:
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=1, n_tasks=3, seed=0)
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=1, n_tasks=3, seed=0)
     again = AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict())))
     np.testing.assert_array_equal(again.returns, result.returns)
-    assert again.task_names == result.task_names and again.adaptation_steps == 1
+    assert again.task_names == result.task_names and again.num_inner_steps == 1
     assert result.by_family()["point-nav"]["returns"] == pytest.approx(result.returns.mean(axis=0).tolist())
 
 
@@ -119,7 +119,7 @@ def test_untrained_baseline_differs_from_maml_only_in_the_actors_initialisation_
     untrained_critic = untrained_model(trained, keep_value_network=False)
     for key, value in fresh.policy.state_dict().items():
         assert th.equal(untrained_critic.policy.state_dict()[key], value), key
-    result = evaluate_untrained_baseline(trained, point_nav(), adaptation_steps=1, episodes_per_step=1, n_tasks=3)
+    result = evaluate_untrained(trained, point_nav(), num_inner_steps=1, episodes_per_step=1, n_tasks=3)
     assert result.returns.shape == (3, 2)
     assert "meta-trained value network" in result.to_dict()["untrained_baseline"]
 
@@ -129,13 +129,13 @@ def test_real_ml10_family_tiny_budget() -> None:
         "MlpPolicy", gym.make("ML10-reach-v0", max_episode_steps=5), meta_batch_size=2, episodes_per_task=1
     )
     env = gym.make("ML10-door-close-v0", max_episode_steps=5)
-    result = evaluate_adaptation(model, env, adaptation_steps=2, episodes_per_step=1, n_tasks=2, seed=0)
+    result = evaluate_adaptation(model, env, num_inner_steps=2, episodes_per_step=1, n_tasks=2, seed=0)
     assert result.task_names == ["door-close", "door-close"] and result.returns.shape == (2, 3)
-    again = evaluate_adaptation(model, env, adaptation_steps=2, episodes_per_step=1, n_tasks=2, seed=0)
+    again = evaluate_adaptation(model, env, num_inner_steps=2, episodes_per_step=1, n_tasks=2, seed=0)
     np.testing.assert_array_equal(result.returns, again.returns)
 
 
-@pytest.mark.parametrize("kwargs", [{"adaptation_steps": -1}, {"episodes_per_step": 0}, {"n_tasks": 0}])
+@pytest.mark.parametrize("kwargs", [{"num_inner_steps": -1}, {"episodes_per_step": 0}, {"n_tasks": 0}])
 def test_bad_arguments(trained: MAMLTRPO, kwargs: dict) -> None:
     with pytest.raises(ValueError, match=f"{next(iter(kwargs))} must be an integer >= "):
         evaluate_adaptation(trained, point_nav(), **kwargs)
@@ -151,7 +151,7 @@ def test_an_evaluation_in_worker_processes_gives_the_in_process_numbers(trained:
     from sb3_maml.meta_env import meta_vec_env
     from sb3_maml.sampling import ProcessSampler
 
-    kwargs = {"adaptation_steps": 2, "episodes_per_step": 2, "n_tasks": 4, "seed": 5}
+    kwargs = {"num_inner_steps": 2, "episodes_per_step": 2, "n_tasks": 4, "seed": 5}
     in_process = evaluate_adaptation(trained, meta_vec_env(point_nav(), 4), **kwargs)  # a VecEnv: this process
     trained.n_workers = 2
     try:
@@ -172,11 +172,11 @@ def test_an_evaluation_in_worker_processes_gives_the_in_process_numbers(trained:
 
 def test_an_evaluation_without_a_seed_leaves_the_training_that_follows_as_it_would_have_been() -> None:
     evaluated = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
-    kwargs = {"adaptation_steps": 1, "episodes_per_step": 1, "n_tasks": 2, "seed": None}
+    kwargs = {"num_inner_steps": 1, "episodes_per_step": 1, "n_tasks": 2, "seed": None}
     evaluate_adaptation(evaluated, point_nav(), **kwargs)
     evaluate_adaptation(evaluated, point_nav(), protocol="metaworld_plus", **kwargs)
-    evaluate_untrained_baseline(evaluated, point_nav(), **kwargs)
-    adaptation_rollouts(evaluated, point_nav().unwrapped.sample_tasks(2), point_nav(), num_steps=1, n_steps=10)
+    evaluate_untrained(evaluated, point_nav(), **kwargs)
+    adaptation_rollouts(evaluated, point_nav().unwrapped.sample_tasks(2), point_nav(), num_inner_steps=1, n_steps=10)
     evaluated.learn(2 * evaluated.steps_per_iteration)
     untouched = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)  # made after: it seeds the global generators
     untouched.learn(2 * untouched.steps_per_iteration)
@@ -187,11 +187,11 @@ def test_an_evaluation_without_a_seed_leaves_the_training_that_follows_as_it_wou
 def test_a_model_not_trained_yet_scores_as_its_own_untrained_baseline_when_neither_is_given_a_seed() -> None:
     # Its untrained baseline is the same policy: only other tasks or seeds could tell the two arms apart.
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
-    kwargs = {"adaptation_steps": 1, "episodes_per_step": 2, "n_tasks": 3, "seed": None}
+    kwargs = {"num_inner_steps": 1, "episodes_per_step": 2, "n_tasks": 3, "seed": None}
     results = []
     for _ in range(2):  # alternately, as one compares them: the n-th evaluation of each arm gets the same draw
         maml = evaluate_adaptation(model, point_nav(), **kwargs)
-        baseline = evaluate_untrained_baseline(model, point_nav(), **kwargs)
+        baseline = evaluate_untrained(model, point_nav(), **kwargs)
         np.testing.assert_array_equal(maml.returns, baseline.returns)
         assert isinstance(maml.seed, int) and baseline.seed == maml.seed  # recorded, so it can be repeated
         results.append(maml)
@@ -211,7 +211,7 @@ def test_a_model_not_trained_yet_scores_as_its_own_untrained_baseline_when_neith
 def test_deterministic_evaluation_collects_one_episode_per_task_and_column_since_more_would_repeat_it(
     trained: MAMLTRPO,
 ) -> None:
-    kwargs = {"adaptation_steps": 1, "n_tasks": 3, "seed": 5, "deterministic": True}
+    kwargs = {"num_inner_steps": 1, "n_tasks": 3, "seed": 5, "deterministic": True}
     result = evaluate_adaptation(trained, point_nav(), episodes_per_step=3, **kwargs)
     np.testing.assert_array_equal(result.episodes, 1)
     alone = evaluate_adaptation(trained, point_nav(), episodes_per_step=1, **kwargs)
@@ -223,8 +223,8 @@ def test_deterministic_evaluation_collects_one_episode_per_task_and_column_since
 
 def test_action_std_is_that_of_the_parameters_each_column_acted_with(trained: MAMLTRPO) -> None:
     tasks = point_nav().unwrapped.sample_tasks(3)
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=2, tasks=tasks, seed=5)
-    _, adapted = adaptation_rollouts(trained, tasks, point_nav(), num_steps=1, n_steps=2 * 10, seed=5)
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=2, tasks=tasks, seed=5)
+    _, adapted = adaptation_rollouts(trained, tasks, point_nav(), num_inner_steps=1, n_steps=2 * 10, seed=5)
     assert result.action_std is not None and result.action_std.shape == result.success.shape
     np.testing.assert_allclose(result.action_std[:, 0], trained.policy.log_std.exp().mean().item(), rtol=1e-6)
     np.testing.assert_allclose(result.action_std[:, 1], adapted["log_std"].exp().mean(dim=-1).numpy(), rtol=1e-6)
@@ -241,7 +241,7 @@ def test_a_step_that_only_shrinks_log_std_raises_sampled_success_but_not_mean_ac
 
     monkeypatch.setattr(model, "adapt", shrink_log_std)
     near_start = [(0.0, 0.0), (0.02, 0.0), (0.0, -0.02), (-0.01, 0.01)]  # goals close to where the point starts
-    kwargs = {"adaptation_steps": 1, "episodes_per_step": 4, "tasks": near_start, "seed": 0}
+    kwargs = {"num_inner_steps": 1, "episodes_per_step": 4, "tasks": near_start, "seed": 0}
     result = evaluate_adaptation(model, point_nav(), **kwargs)
     assert result.mean_success(1) > result.mean_success(0) + 0.25  # less exploration, no identification
     assert result.mean_action_success is not None and result.mean_action_success.shape == result.success.shape
@@ -261,14 +261,14 @@ def test_a_step_that_only_shrinks_log_std_raises_sampled_success_but_not_mean_ac
 
 def test_a_discrete_policy_reports_mean_action_success_and_no_action_std() -> None:
     model = MAMLTRPO("MlpPolicy", "TestBandit-v0", seed=0, **TINY)
-    result = evaluate_adaptation(model, "TestBandit-v0", adaptation_steps=1, episodes_per_step=2, n_tasks=2, seed=0)
+    result = evaluate_adaptation(model, "TestBandit-v0", num_inner_steps=1, episodes_per_step=2, n_tasks=2, seed=0)
     assert result.action_std is None and "action_std" not in next(iter(result.by_family().values()))
     assert result.mean_action_success is not None and result.mean_action_success.shape == (2, 2)
     assert AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict()))).action_std is None
 
 
 def test_results_written_before_action_std_and_mean_action_success_load_without_them(trained: MAMLTRPO) -> None:
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=1, n_tasks=2, seed=0)
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=1, n_tasks=2, seed=0)
     data = result.to_dict()
     for key in ("action_std", "mean_action_success", "mean_action_episodes"):
         data.pop(key, None)

@@ -21,6 +21,8 @@ from sb3_maml import MAMLTRPO
 from sb3_maml.sampling import usable_cores
 from tests.fresh_home import new_user_environment
 
+pytestmark = pytest.mark.subprocess
+
 TINY_ML10 = 'MAMLTRPO("MlpPolicy", "ML10-train-v0", meta_batch_size=2, episodes_per_task=1, n_steps=30, seed=0)'
 
 DESIGN_CARD = f"""

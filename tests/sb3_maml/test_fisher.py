@@ -9,34 +9,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 from sb3_maml import adaptation
 from sb3_maml.maml_trpo import fisher, trust_region
-
-
-def setup_problem(space: gym.Space, n_inner: int, seed: int = 0):  # type: ignore[no-untyped-def]
-    th.manual_seed(seed)
-    policy = ActorCriticPolicy(
-        gym.spaces.Box(-1, 1, (3,)),
-        space,
-        lambda _: 1e-3,
-        net_arch={"pi": [5, 5], "vf": [4]},
-        activation_fn=th.nn.Tanh,
-        log_std_init=-0.3,
-    ).to(th.float64)
-    names = adaptation.actor_parameter_names(policy)
-    like = [dict(policy.named_parameters())[n] for n in names]
-    gen = th.Generator().manual_seed(seed)
-
-    def data() -> adaptation.InnerData:
-        obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
-        if isinstance(space, gym.spaces.Discrete):
-            actions = th.randint(0, int(space.n), (3, 6), generator=gen).to(th.float64)
-        else:
-            actions = th.randn(3, 6, 2, generator=gen, dtype=th.float64)
-        return adaptation.InnerData(obs, actions, th.randn(3, 6, generator=gen, dtype=th.float64))
-
-    inner = [data() for _ in range(n_inner)]
-    post_obs = th.randn(3, 6, 3, generator=gen, dtype=th.float64)
-    theta = trust_region.flatten([p.detach() for p in like])
-    return policy, names, like, inner, post_obs, theta
+from tests.helpers import setup_problem
 
 
 def reference_kl(policy, names, like, inner, post_obs, adapt, second_order, lr):  # type: ignore[no-untyped-def]

@@ -17,7 +17,7 @@ import yaml
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.app.experiment import train
-from tests.sb3_maml.conftest import POINT_NAV_RUN
+from tests.helpers import POINT_NAV_RUN
 
 hub_constants = pytest.importorskip("huggingface_hub.constants", reason="the 'hub' extra is not installed")
 

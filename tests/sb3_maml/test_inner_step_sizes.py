@@ -9,12 +9,13 @@ import gymnasium as gym
 import pytest
 import torch as th
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.save_util import load_from_zip_file
 
 from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml.advantages import make_phase_batch
 from sb3_maml.evaluation import adaptation_rollouts
 from sb3_maml.maml_trpo import fisher, outer_step, trust_region
-from tests.sb3_maml.conftest import TINY, point_nav
-from tests.sb3_maml.test_fisher import setup_problem
+from tests.helpers import TINY, point_nav, setup_problem
 
 
 def learned(**overrides: object) -> MAMLTRPO:
@@ -100,9 +101,11 @@ def test_the_learned_step_sizes_are_what_adapt_uses() -> None:
     model = learned()
     model.learn(2 * model.steps_per_iteration)
     assert model.log_inner_lr is not None
-    rollouts, _ = adaptation_rollouts(model, model.sample_tasks(2), num_steps=0, seed=5)
+    rollouts, _ = adaptation_rollouts(model, model.sample_tasks(2), num_inner_steps=0, seed=5)
     params = model.initial_parameters(2)
-    phase = model._phase_batch(rollouts[0])
+    phase = make_phase_batch(
+        rollouts[0], model.policy, model.baseline, model.gamma, model.gae_lambda, model.normalize_advantage
+    )
     expected, _ = adaptation.adapt_parameters(
         model.policy,
         params,
@@ -121,10 +124,11 @@ def test_the_learned_step_sizes_are_what_adapt_uses() -> None:
     assert not all(th.allclose(adapted[name], fixed[name]) for name in model.adapted_parameter_names)
 
 
-def test_fixed_step_sizes_are_not_saved_as_a_variable() -> None:
+def test_fixed_step_sizes_are_not_saved_as_a_variable(tmp_path: Path) -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), **TINY)  # type: ignore[arg-type]
     assert model.log_inner_lr is None
-    assert model._get_torch_save_params()[1] == []
+    model.save(tmp_path / "model.zip")
+    assert not load_from_zip_file(tmp_path / "model.zip", load_data=False)[2]  # no PyTorch variables
     assert model.inner_step_sizes == [dict.fromkeys(model.adapted_parameter_names, 0.1)]
 
 

@@ -8,7 +8,7 @@ from scipy.optimize import minimize
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.evaluation import adaptation_rollouts
-from tests.sb3_maml.conftest import point_nav
+from tests.helpers import point_nav
 
 HORIZON = 20
 

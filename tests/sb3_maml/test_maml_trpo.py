@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.maml_trpo import trust_region
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 def point_nav_vec_env(n_envs: int) -> DummyVecEnv:
@@ -107,8 +107,7 @@ def test_env_without_time_limit_needs_n_steps() -> None:
 
 
 def run_one_iteration(model: MAMLTRPO) -> None:
-    _, callback = model._setup_learn(model.steps_per_iteration, None)
-    assert model.collect_rollouts(model.env, callback, None, model.n_steps)
+    assert len(model.collect_meta_batch()) == model.num_inner_steps + 1
 
 
 def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> None:
@@ -117,9 +116,14 @@ def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> Non
     phases = list(model.phases)
     names = model.actor_parameter_names
 
+    def inner_step(batched: dict[str, th.Tensor]) -> dict[str, th.Tensor]:  # on the collected advantages
+        return adaptation.adapt_parameters(
+            model.policy, batched, [phases[0]], model.inner_lr, False, model.adapted_parameter_names
+        )[0]
+
     def surrogate_and_kl(params: dict[str, th.Tensor], old: Any, old_log_prob: th.Tensor) -> tuple[float, float]:
         batched = adaptation.batch_parameters(params, 4)
-        adapted = model._inner_step(batched, phases[0])
+        adapted = inner_step(batched)
         dist = adaptation.distribution(model.policy, adapted, phases[-1].observations)
         ratio = th.exp(adaptation.log_prob(dist, phases[-1].actions) - old_log_prob)
         return float((ratio * phases[-1].advantages).mean()), float(adaptation.kl_per_sample(old, dist).mean())
@@ -128,7 +132,7 @@ def test_accepted_outer_step_improves_the_surrogate_within_the_kl_bound() -> Non
     with th.no_grad():
         old = adaptation.distribution(
             model.policy,
-            model._inner_step(adaptation.batch_parameters(before, 4), phases[0]),
+            inner_step(adaptation.batch_parameters(before, 4)),
             phases[-1].observations,
         )
         old_log_prob = adaptation.log_prob(old, phases[-1].actions)

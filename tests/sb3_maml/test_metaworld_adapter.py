@@ -12,7 +12,7 @@ from metaworld.evaluation import MetaLearningAgent, Timestep, metalearning_evalu
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.adaptation import Params
-from sb3_maml.metaworld import MetaWorldAgent
+from sb3_maml.metaworld_agent import MetaWorldAgent
 from sb3_maml.sampling import Rollouts
 
 

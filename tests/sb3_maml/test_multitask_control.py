@@ -10,7 +10,7 @@ import torch as th
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.app.experiment import CONFIGS, PRESETS, with_preset
 from sb3_maml.evaluation import evaluate_adaptation
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 def control(**overrides: object) -> MAMLTRPO:
@@ -29,8 +29,7 @@ def test_the_control_collects_one_phase_per_iteration_and_trains() -> None:
 def test_the_controls_outer_step_is_trpo_on_the_unadapted_policy() -> None:
     """With no inner step, the adapted policies the outer step differentiates are the policy itself."""
     model = control()
-    _, callback = model._setup_learn(model.steps_per_iteration, None)
-    assert model.collect_rollouts(model.env, callback, None, model.n_steps)
+    assert model.collect_meta_batch()
     assert len(model.phases) == 1
     phase = model.phases[0]
     params = model.initial_parameters(4)
@@ -44,7 +43,7 @@ def test_the_controls_outer_step_is_trpo_on_the_unadapted_policy() -> None:
 def test_the_control_is_evaluated_after_inner_steps_like_maml() -> None:
     model = control()
     model.learn(model.steps_per_iteration)
-    result = evaluate_adaptation(model, point_nav(), n_tasks=2, adaptation_steps=2, episodes_per_step=1, seed=3)
+    result = evaluate_adaptation(model, point_nav(), n_tasks=2, num_inner_steps=2, episodes_per_step=1, seed=3)
     assert result.returns.shape == (2, 3)
     assert not (result.returns[:, 0] == result.returns[:, 2]).all()  # the inner steps moved the policy
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from typing import Any
 
@@ -9,16 +10,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.logger import Logger
 
 from sb3_maml import MAMLTRPO
 from sb3_maml.envs import PointNavEnv
-from tests.sb3_maml.conftest import TINY, point_nav
+from sb3_maml.maml_trpo.outer_step import trpo_outer_step
+from tests.helpers import TINY, point_nav
 
 
 def collected(model: MAMLTRPO) -> None:
-    _, callback = model._setup_learn(model.steps_per_iteration, None)
-    assert model.collect_rollouts(model.env, callback, None, model.n_steps)
+    assert model.collect_meta_batch()
 
 
 def state(model: MAMLTRPO) -> dict[str, th.Tensor]:
@@ -28,7 +28,7 @@ def state(model: MAMLTRPO) -> dict[str, th.Tensor]:
 def test_a_non_finite_outer_step_is_skipped_and_the_parameters_stay() -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
     collected(model)
-    model._phases[-1].advantages[0, 0] = float("nan")
+    model.phases[-1].advantages[0, 0] = float("nan")
     before = state(model)
     with pytest.warns(RuntimeWarning, match="skipped an outer step"):
         model.train()
@@ -100,13 +100,10 @@ def test_a_task_whose_recomputed_adaptation_is_not_finite_is_left_out_of_the_out
     """One task's non-finite inner step no longer skips the whole outer step: the step equals one on the others."""
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
     collected(model)
-    start = state(model)
-    phases = model._phases
-    reference = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)
-    reference.policy.load_state_dict(start)
-    reference.set_logger(Logger(None, []))
+    phases = model.phases
+    reference = copy.deepcopy(model.policy)  # the same step taken by hand on the three other tasks' data
     keep = th.tensor([0, 2, 3])
-    reference._phases = [
+    others = [
         dataclasses.replace(p, **{f: getattr(p, f)[keep] for f in ("observations", "actions", "advantages")})
         for p in phases
     ]
@@ -115,9 +112,21 @@ def test_a_task_whose_recomputed_adaptation_is_not_finite_is_left_out_of_the_out
     with pytest.warns(RuntimeWarning, match="1 task.*left out of the outer step"):
         model.train()
     th.set_rng_state(rng)
-    reference.train()
+    trpo_outer_step(
+        reference,
+        model.actor_parameter_names,
+        model.adapted_parameter_names,
+        others,
+        inner_lr=model.inner_lr,
+        second_order=True,
+        target_kl=model.target_kl,
+        cg_max_steps=model.cg_max_steps,
+        cg_damping=model.cg_damping,
+        shrink=model.line_search_shrinking_factor,
+        max_candidates=model.line_search_max_iter,
+    )
     assert model.logger.name_to_value["train/line_search_success"] == 1.0
     assert model.skipped_updates == 1
     for key, value in model.policy.state_dict().items():
         if not key.startswith(("value_net", "mlp_extractor.value_net")):
-            assert th.equal(value, reference.policy.state_dict()[key]), key
+            assert th.equal(value, reference.state_dict()[key]), key

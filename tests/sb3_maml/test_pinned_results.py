@@ -53,6 +53,8 @@ from sb3_maml import MAMLTRPO
 from sb3_maml.global_state import PORTABLE_NUMERICS, portable_numerics_env
 from sb3_maml.maml_trpo import fisher
 
+pytestmark = pytest.mark.subprocess
+
 ROOT = Path(__file__).resolve().parents[2]
 MODULE = "tests.sb3_maml.test_pinned_results"  # the child's program: python -m MODULE CASE
 
@@ -157,9 +159,10 @@ def test_a_one_ulp_larger_inner_step_ends_with_other_parameters() -> None:
     assert run_case("PointNav", {"inner_lr": ONE_ULP_LARGER_INNER_LR})["digest"] != SECOND_ORDER
 
 
-def test_the_readme_exports_the_portable_numerics_mode() -> None:
-    statement = re.search(r"^export ATEN_CPU_CAPABILITY=(?:.*\\\n)*.*$", (ROOT / "README.md").read_text(), re.MULTILINE)
-    assert statement is not None, "README has no line exporting the portable numerics mode"
+def test_the_reproducibility_page_exports_the_portable_numerics_mode() -> None:
+    page = ROOT / "docs" / "guide" / "reproducibility.md"
+    statement = re.search(r"^export ATEN_CPU_CAPABILITY=(?:.*\\\n)*.*$", page.read_text(), re.MULTILINE)
+    assert statement is not None, f"{page} has no line exporting the portable numerics mode"
     words = shlex.split(statement.group().replace("\\\n", " "))
     assert words[0] == "export"
     assert dict(word.split("=", 1) for word in words[1:]) == PORTABLE_NUMERICS

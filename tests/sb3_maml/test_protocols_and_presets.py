@@ -16,10 +16,10 @@ from sb3_maml.app.cli.options import run_config
 from sb3_maml.app.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.envs.point_nav import SUCCESS_RADIUS
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation
+from sb3_maml.evaluation_protocols import EVALUATION_SEED_OFFSET, benchmark_facts, phase_seed
 from sb3_maml.meta_env import meta_vec_env
-from sb3_maml.protocols import EVALUATION_SEED_OFFSET, benchmark_facts, phase_seed
 from sb3_maml.sampling import VecEnvSampler
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def trained() -> MAMLTRPO:
 
 
 def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_asked(trained: MAMLTRPO) -> None:
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, n_tasks=3, seed=5, protocol="metaworld_plus")
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, n_tasks=3, seed=5, protocol="metaworld_plus")
     assert result.extra["protocol"] == "metaworld_plus" and result.extra["adaptation_episodes"] == 10
     assert result.episodes_per_step == 3
     np.testing.assert_array_equal(result.episodes, 3)  # each task's own episodes, counted once
@@ -50,7 +50,7 @@ def test_metaworld_plus_adapts_on_ten_episodes_and_reports_three_others_when_ask
     assert (ends < 10).any()  # some episodes do end early
     to_first_success = np.where(np.arange(10) < ends[..., None], episodes, 0.0).sum(axis=2)
     np.testing.assert_allclose(result.returns[:, 1], to_first_success.mean(axis=1), rtol=1e-6)
-    ours = evaluate_adaptation(trained, point_nav(), adaptation_steps=1, episodes_per_step=3, n_tasks=3, seed=5)
+    ours = evaluate_adaptation(trained, point_nav(), num_inner_steps=1, episodes_per_step=3, n_tasks=3, seed=5)
     assert ours.extra["protocol"] == "ours"
     assert not np.allclose(ours.returns[:, 1], result.returns[:, 1])  # adapted on 3 episodes, not 10
 
@@ -62,7 +62,7 @@ def _tasks_of(model: MAMLTRPO, result: AdaptationResult, vec_env: object) -> lis
 
 
 def test_protocol_and_benchmark_facts_survive_the_json_round_trip_when_results_are_reloaded(trained: MAMLTRPO) -> None:
-    result = evaluate_adaptation(trained, point_nav(), adaptation_steps=0, n_tasks=2, seed=0, protocol="metaworld_plus")
+    result = evaluate_adaptation(trained, point_nav(), num_inner_steps=0, n_tasks=2, seed=0, protocol="metaworld_plus")
     again = AdaptationResult.from_dict(json.loads(json.dumps(result.to_dict())))
     assert again.extra["protocol"] == "metaworld_plus"
     assert again.extra["max_episode_steps"] == 10
@@ -148,7 +148,7 @@ def test_metaworld_plus_episodes_end_at_the_first_success_as_metaworlds_evaluato
     # On the bandit each pull of the task's arm succeeds with reward 1, others get 0: an episode summed to its
     # first success returns exactly its success.
     model = MAMLTRPO("MlpPolicy", "TestBandit-v0", seed=0, **TINY)
-    kwargs = {"adaptation_steps": 1, "n_tasks": 4, "seed": 0}
+    kwargs = {"num_inner_steps": 1, "n_tasks": 4, "seed": 0}
     plus = evaluate_adaptation(model, "TestBandit-v0", protocol="metaworld_plus", **kwargs)
     assert plus.success.any() and plus.extra["episodes_end_at_first_success"]
     np.testing.assert_array_equal(plus.returns, plus.success)

@@ -31,8 +31,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
 from sb3_maml.sampling import LocalSampler, ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
-from tests.sb3_maml.conftest import TINY, point_nav
-from tests.sb3_maml.test_sampling import TASKS, StepLog
+from tests.helpers import TASKS, TINY, StepLog, point_nav
+
+pytestmark = pytest.mark.ray
 
 # The module's Ray has 2 CPUs and its two-actor sampler lives through the module: a quarter CPU per actor
 # leaves room for the samplers the tests start beside it.

@@ -10,7 +10,7 @@ import torch as th
 from sb3_maml import MAMLTRPO
 from sb3_maml.baselines import BASELINES
 from tests.fresh_home import new_user_environment
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 def tiny(**overrides: object) -> MAMLTRPO:
@@ -56,6 +56,7 @@ def iterations_logged(run: Path) -> list[int]:
         return [int(float(row["time/iterations"])) for row in csv.DictReader(f)]
 
 
+@pytest.mark.subprocess
 def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path) -> None:
     import json
     import os

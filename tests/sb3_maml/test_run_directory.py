@@ -16,7 +16,7 @@ from sb3_maml.app import provenance
 from sb3_maml.app.cli import main
 from sb3_maml.app.experiment import Sampling, train
 from sb3_maml.app.reporting.report import make_report
-from tests.sb3_maml.conftest import POINT_NAV_RUN
+from tests.helpers import POINT_NAV_RUN
 
 ROOT = Path(__file__).parents[2]
 

@@ -1,5 +1,5 @@
-"""The one list of a run's figures: the report draws every entry, and the README, the CLI's help and the
-docstrings name every entry's file."""
+"""The one list of a run's figures: the report draws every entry, and the outputs table of docs/guide/reproduce.md,
+the CLI's help and the docstrings name every entry's file."""
 
 from __future__ import annotations
 
@@ -14,22 +14,23 @@ from sb3_maml.app.experiment import reproduce
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.run_figures import RUN_FIGURES
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+RUN_OUTPUTS = Path(__file__).resolve().parents[2] / "docs" / "guide" / "reproduce.md"
+"""The page with the table of what a run writes."""
 
 
-def readme_outputs() -> set[str]:
-    """The files the first column of README.md's outputs table (after "It writes into `--out`:") names."""
-    text = README.read_text()
+def documented_outputs() -> set[str]:
+    """The files the first column of the outputs table (after "It writes into `--out`:") names."""
+    text = RUN_OUTPUTS.read_text()
     table = text[text.index("It writes into `--out`:") :].split("\n\n", 2)[1]
     first_cells = [row.split("|")[1] for row in table.splitlines() if row.startswith("| `")]
     return {name for cell in first_cells for name in re.findall(r"`([^`]+)`", cell)}
 
 
-def test_readme_outputs_table_names_every_figure_file_when_one_is_added() -> None:
-    listed = readme_outputs()
+def test_the_documented_outputs_table_names_every_figure_file_when_one_is_added() -> None:
+    listed = documented_outputs()
     assert [figure.file for figure in RUN_FIGURES if figure.file not in listed] == []
     stale = {name for name in listed if name.startswith("fig")} - {figure.file for figure in RUN_FIGURES}
-    assert stale == set(), f"README.md lists figures no run draws: {stale}"
+    assert stale == set(), f"docs/guide/reproduce.md lists figures no run draws: {stale}"
 
 
 def test_entries_have_distinct_names_and_files() -> None:

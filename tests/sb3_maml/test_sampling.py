@@ -9,25 +9,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
 from sb3_maml.sampling import ProcessSampler, SamplerError, VecEnvSampler
 from sb3_maml.sampling.base import action_noise
-from tests.sb3_maml.conftest import TINY, point_nav
-
-
-class StepLog(BaseCallback):
-    def __init__(self) -> None:
-        super().__init__()
-        self.timesteps: list[int] = []
-        self.episode_ends: list[int] = []
-
-    def _on_step(self) -> bool:
-        self.timesteps.append(self.num_timesteps)
-        self.episode_ends.append(int(np.sum(self.locals["dones"])))
-        return True
+from tests.helpers import TASKS, TINY, StepLog, point_nav
 
 
 def train(n_workers: int, iterations: int = 2, **overrides: Any) -> tuple[MAMLTRPO, StepLog]:
@@ -101,9 +88,6 @@ def worker_sampler(n_workers: int = 2, timeout: float = 600.0, env_factory: Any 
     params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), 4)
     factory = env_factory or (lambda: gym.make("MAML-PointNav-v0", max_episode_steps=10))
     return ProcessSampler(factory, policy, n_workers, timeout=timeout), params
-
-
-TASKS = [(0.1, 0.2), (-0.3, 0.1), (0.4, -0.4), (0.0, 0.3)]
 
 
 class DiesOnce(PointNavEnv):
@@ -261,8 +245,7 @@ def test_iterations_log_where_the_sampling_time_went_summed_over_workers() -> No
 
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **{**TINY, "n_workers": 2})
     model.set_logger(configure(None, []))
-    _, callback = model._setup_learn(model.steps_per_iteration, None)
-    model.collect_rollouts(model.env, callback, None, model.n_steps)
+    model.collect_meta_batch()
     parts = [phase.rollouts.seconds for phase in model.phases]
     assert all(set(p) == {"env", "policy", "loop"} and min(p.values()) >= 0 for p in parts)
     assert all(p["env"] > 0 and p["policy"] > 0 for p in parts)

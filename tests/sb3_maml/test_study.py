@@ -290,6 +290,7 @@ def test_training_gain_per_family_comes_from_the_logs_when_a_run_was_interrupted
     assert (run / "fig1_adaptation_gap.png").stat().st_size > 0 and (run / "fig1_policy_loss.png").is_file()
 
 
+@pytest.mark.subprocess
 def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixture_study: Path) -> None:
     into = fixture_study.parent / "elsewhere"
     argv = ["-m", "sb3_maml.app.cli", "study", "--aggregate", str(fixture_study), "--into", str(into)]

@@ -10,7 +10,7 @@ from sb3_maml import MAMLTRPO
 from sb3_maml.app.experiment import ExperimentConfig
 from sb3_maml.callbacks import MetaEvalCallback
 from sb3_maml.evaluation import evaluate_adaptation
-from tests.sb3_maml.conftest import TINY, point_nav
+from tests.helpers import TINY, point_nav
 
 
 @pytest.mark.parametrize(
@@ -30,8 +30,8 @@ def test_experiment_config_refuses_episodes_when_longer_than_metaworld_allows() 
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"adaptation_steps": -1}, "adaptation_steps must be an integer >= 0, got -1"),
-        ({"adaptation_steps": True}, "adaptation_steps must be an integer >= 0, got True"),
+        ({"num_inner_steps": -1}, "num_inner_steps must be an integer >= 0, got -1"),
+        ({"num_inner_steps": True}, "num_inner_steps must be an integer >= 0, got True"),
         ({"episodes_per_step": 0}, "episodes_per_step must be an integer >= 1, got 0"),
         ({"n_tasks": 1.5}, "n_tasks must be an integer >= 1, got 1.5"),
     ],
@@ -44,11 +44,11 @@ def test_evaluate_adaptation_refuses_counts_when_out_of_range_or_not_integers(kw
 
 def test_evaluate_adaptation_accepts_zero_steps_when_only_the_initialisation_is_measured() -> None:
     model = MAMLTRPO("MlpPolicy", point_nav(), **TINY)  # type: ignore[arg-type]
-    result = evaluate_adaptation(model, point_nav(), adaptation_steps=0, episodes_per_step=1, n_tasks=2)
+    result = evaluate_adaptation(model, point_nav(), num_inner_steps=0, episodes_per_step=1, n_tasks=2)
     assert result.returns.shape == (2, 1)
 
 
-@pytest.mark.parametrize("name", ["eval_freq", "n_tasks", "adaptation_steps", "episodes_per_step"])
+@pytest.mark.parametrize("name", ["eval_freq", "n_tasks", "num_inner_steps", "episodes_per_step"])
 def test_meta_eval_callback_refuses_a_bool_count_when_given_one(name: str) -> None:
     with pytest.raises(ValueError, match=f"{name} must be an integer >= 1, got True"):
         MetaEvalCallback(point_nav(), **{name: True})

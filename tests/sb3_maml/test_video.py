@@ -13,6 +13,8 @@ import pytest
 import ml10_gym
 from ml10_gym.rendering import ensure_gl_backend
 
+pytestmark = pytest.mark.render
+
 pytest.importorskip("moviepy", reason="the 'video' extra is not installed")
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="the 'video' extra is not installed")
 

@@ -22,6 +22,8 @@ pytest.importorskip("rl_zoo3", reason="the 'zoo' extra is not installed")
 
 from sb3_maml.app.zoo import CONFIG, main, zoo_arguments
 
+pytestmark = pytest.mark.subprocess
+
 ROOT = Path(__file__).parents[2]
 
 
@@ -110,7 +112,7 @@ def test_zoo_enjoy_acts_with_the_policy_adapted_to_its_envs_task_or_before_adapt
     tasks_env = gym.make("MAML-PointNav-v0")
     tasks_env.reset(seed=0)
     tasks = tasks_env.unwrapped.sample_tasks(1)  # type: ignore[attr-defined]  # the zoo's env's task, seed 0
-    _, params = adaptation_rollouts(model, tasks, env=gym.make("MAML-PointNav-v0"), num_steps=1, seed=0)
+    _, params = adaptation_rollouts(model, tasks, env=gym.make("MAML-PointNav-v0"), num_inner_steps=1, seed=0)
     expected = {
         "after": deterministic_return(model.adapted_policy(params, task_index=0), tasks[0]),
         "before": deterministic_return(model.policy, tasks[0]),

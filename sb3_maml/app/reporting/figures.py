@@ -123,7 +123,7 @@ def adaptation_steps(maml: AdaptationResult, baseline: AdaptationResult | None, 
     cols = min(3, len(families))
     rows = int(np.ceil(len(families) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
-    steps = np.arange(maml.adaptation_steps + 1)
+    steps = np.arange(maml.num_inner_steps + 1)
     for ax, family in zip(axes.flat, families, strict=False):
         for result, label, colour in (
             (maml, "MAML-TRPO", OURS_COLOUR),
@@ -143,9 +143,7 @@ def adaptation_steps(maml: AdaptationResult, baseline: AdaptationResult | None, 
     for ax in list(axes.flat)[len(families) :]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle(
-        f"Held-out families: return after 0-{maml.adaptation_steps} adaptation steps (mean, s.e.m. over tasks)"
-    )
+    fig.suptitle(f"Held-out families: return after 0-{maml.num_inner_steps} adaptation steps (mean, s.e.m. over tasks)")
     return _save(fig, path)
 
 

@@ -100,7 +100,7 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
     column = logs.inner_steps
 
     def from_final(split: str, result: AdaptationResult, what: str) -> None:
-        step = min(column, result.adaptation_steps)
+        step = min(column, result.num_inner_steps)
         _from_result(out, split, result, step)
         sources[split] = f"final evaluation, {len(result.task_names)} {what} tasks, after {step} step(s)"
 
@@ -109,7 +109,7 @@ def final_success(logs: RunLogs) -> dict[str, Any]:
         from_final("test", test, "held-out")
     elif logs.history:
         last = AdaptationResult.from_dict(logs.history[-1]["result"])
-        _from_result(out, "test", last, last.adaptation_steps)
+        _from_result(out, "test", last, last.num_inner_steps)
         sources["test"] = f"last evaluation during training (after {logs.history[-1]['iteration']} iterations)"
     train = logs.result("train", "maml")
     if train is not None:

@@ -189,7 +189,7 @@ class _Adaptation:
             return AdaptedAgent([model.policy] * len(self.tasks))
         adapt_env = gym.make(self.env_id, **self.env_kwargs)
         try:
-            _, params = adaptation_rollouts(model, self.tasks, env=adapt_env, num_steps=steps, seed=self.seed)
+            _, params = adaptation_rollouts(model, self.tasks, env=adapt_env, num_inner_steps=steps, seed=self.seed)
         finally:
             adapt_env.close()
         logger.info(

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import io
-import pathlib
 import time
 import warnings
 from typing import Any, ClassVar, TypeVar
@@ -21,8 +19,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.checkpoints import load_intact
-from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached, torch_threads
+from sb3_maml.global_state import torch_threads
 from sb3_maml.maml_trpo import step_sizes
 from sb3_maml.maml_trpo.deprecated import DeprecatedMethods
 from sb3_maml.maml_trpo.hyperparameters import (
@@ -32,6 +29,7 @@ from sb3_maml.maml_trpo.hyperparameters import (
     reported_steps,
 )
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
+from sb3_maml.maml_trpo.persistence import ExactPersistence
 from sb3_maml.maml_trpo.policies import MlpPolicy
 from sb3_maml.maml_trpo.progress import MetaProgressBarCallback, with_progress_bar
 from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
@@ -41,7 +39,7 @@ from sb3_maml.task_stream import TaskStream
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
 
-class MAMLTRPO(DeprecatedMethods, OnPolicyAlgorithm):
+class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
     """Model-Agnostic Meta-Learning with a TRPO outer update; the defaults are the paper's ML10 configuration.
 
     One meta-iteration is one ``collect_rollouts`` and one ``train`` (:mod:`sb3_maml.maml_trpo` has the steps and
@@ -231,24 +229,6 @@ class MAMLTRPO(DeprecatedMethods, OnPolicyAlgorithm):
         self._sampler = None
         self._task_stream.forget_source()
 
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts, variables = super()._get_torch_save_params()
-        return state_dicts, [*variables, step_sizes.VARIABLE] if self.log_inner_lr is not None else variables
-
-    def set_parameters(
-        self,
-        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
-        exact_match: bool = True,
-        device: th.device | str = "auto",
-    ) -> None:
-        """SB3's ``set_parameters``; from a saved file it also restores learned inner step sizes (SB3 restores only
-        the state dicts there, and the step sizes are a saved PyTorch variable, as SAC's ``log_ent_coef``).
-
-        :raises ValueError: if the file's step sizes have another shape (other inner steps or adapted tensors)."""
-        super().set_parameters(load_path_or_dict, exact_match, device)  # type: ignore[arg-type]
-        if self.log_inner_lr is not None and not isinstance(load_path_or_dict, dict):
-            step_sizes.restore_saved(self.log_inner_lr, load_path_or_dict, device)
-
     @property
     def inner_step_sizes(self) -> list[dict[str, float]]:
         """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
@@ -259,29 +239,6 @@ class MAMLTRPO(DeprecatedMethods, OnPolicyAlgorithm):
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler", "_phases", "_progress_bar"]
-
-    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
-        """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
-        exactly as the saved one would have (torch, numpy and Python's generators, the task stream)."""
-        with rng_states_attached(self):
-            super().save(path, exclude, include)
-
-    @classmethod
-    def load(
-        cls: type[SelfMAMLTRPO],
-        path: str | pathlib.Path | io.BufferedIOBase,
-        env: GymEnv | str | None = None,
-        device: th.device | str = "auto",
-        custom_objects: dict[str, Any] | None = None,
-        print_system_info: bool = False,
-        force_reset: bool = True,
-        **kwargs: Any,
-    ) -> SelfMAMLTRPO:
-        """Load a model, as SB3's ``load``; ``env`` may also be a registered id, as in the constructor."""
-        env = given_meta_env(env)
-        model = load_intact(super().load, path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        restore_attached_rng_states(model)
-        return model
 
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
         """Draw tasks (default ``meta_batch_size``) from the training env's task distribution

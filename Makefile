@@ -35,8 +35,11 @@ lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
+# The suite in as many processes as there are usable cores, at most 4 (pytest-xdist; the tests that start Ray
+# share one of them). `python -m pytest` alone runs it in one process, as does `-n 0`.
+TEST_PROCESSES ?= auto
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_PROCESSES) --maxprocesses 4 --dist loadgroup
 
 # For development, not CI: the tests a change usually needs (docs/development.md); make test runs them all.
 test-quick: install

@@ -72,3 +72,11 @@ def pytest_ignore_collect(collection_path: Path, config: pytest.Config) -> bool 
 def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
     for name, missing in sorted(_left_out.items()):
         terminalreporter.write_line(f"doctests of {name} not run: its extra is not installed (no module {missing!r})")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """With ``pytest -n N`` (pytest-xdist, as ``make test`` runs the suite), the tests that start a real Ray run on
+    one worker, one after another (``--dist loadgroup``): two Rays at once on a 2-core machine only wait for CPUs."""
+    for item in items:
+        if item.get_closest_marker("ray") is not None:
+            item.add_marker(pytest.mark.xdist_group("ray"))

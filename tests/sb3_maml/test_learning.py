@@ -37,6 +37,7 @@ def test_point_navigation_adapts_in_one_step() -> None:
         episodes_per_task=10,
         baseline="linear",
         seed=0,
+        n_workers=1,  # in this process: a PointNav step costs less than sending it to a worker process
         policy_kwargs={"net_arch": {"pi": [64, 64], "vf": [32, 32]}},
     )
     model.learn(15 * model.steps_per_iteration)

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import os
 import secrets
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -43,13 +45,15 @@ RAY_VARIABLES = ("RAY_AUTH_TOKEN", "RAY_AUTH_MODE", "RAY_TMPDIR")
 
 
 @pytest.fixture(scope="module")
-def ray_environment(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """A throwaway auth token, and Ray's files under pytest's temporary directory."""
+def ray_environment() -> Iterator[None]:
+    """A throwaway auth token, and Ray's files in a temporary directory of a short path: Ray's Unix sockets there
+    are limited to 107 characters, which pytest's own temporary directories exceed under pytest-xdist."""
     saved = {name: os.environ.get(name) for name in RAY_VARIABLES}
     os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
-    os.environ["RAY_TMPDIR"] = str(tmp_path_factory.mktemp("ray"))
+    os.environ["RAY_TMPDIR"] = temporary = tempfile.mkdtemp(prefix="ray-")
     os.environ.pop("RAY_AUTH_MODE", None)
     yield
+    shutil.rmtree(temporary, ignore_errors=True)
     for name, value in saved.items():
         if value is None:
             os.environ.pop(name, None)

@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -83,3 +84,24 @@ def test_an_import_that_points_upward_breaks_the_contract(tmp_path: Path, module
     result = lint_imports(tmp_path)
     assert result.returncode != 0
     assert "BROKEN" in result.stdout
+
+
+def circles(graph: Any) -> list[tuple[str, str]]:
+    """The imports ``(module, imported)`` of the packages through which ``imported`` comes back to ``module``."""
+    return [
+        (module, imported)
+        for module in sorted(graph.modules)
+        if module.startswith(("sb3_maml", "ml10_gym"))
+        for imported in sorted(graph.find_modules_directly_imported_by(module))
+        if graph.find_shortest_chain(importer=imported, imported=module) is not None
+    ]
+
+
+def test_no_module_imports_itself_through_others_at_run_time_and_a_circle_would_be_seen() -> None:
+    """Imports for type checking alone (``if TYPE_CHECKING:``) are left out: they never run."""
+    import grimp
+
+    graph = grimp.build_graph("sb3_maml", "ml10_gym", exclude_type_checking_imports=True)
+    assert circles(graph) == []
+    graph.add_import(importer="sb3_maml.adaptation", imported="sb3_maml.maml_trpo.maml_trpo")
+    assert ("sb3_maml.adaptation", "sb3_maml.maml_trpo.maml_trpo") in circles(graph)

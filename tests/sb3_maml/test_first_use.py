@@ -139,6 +139,13 @@ print("second learn", model.num_timesteps)
 """
 
 
+def as_from_a_terminal() -> None:
+    """Ctrl-C's default action, as a program started from a terminal has it, whatever the test process's own: a
+    program inherits an ignored SIGINT, and Python then never raises KeyboardInterrupt (under pytest-xdist the
+    program was seen to start with SIGINT ignored and to run on past the Ctrl-C)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_learn_within_seconds_and_a_second_learn_works(tmp_path: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-c", INTERRUPTED],
@@ -147,6 +154,7 @@ def test_ctrl_c_stops_learn_within_seconds_and_a_second_learn_works(tmp_path: Pa
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=as_from_a_terminal,
     )
     assert process.stdout is not None
     seen = [process.stdout.readline() for _ in range(2)]  # the first iteration is collecting its second phase

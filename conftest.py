@@ -75,8 +75,10 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """With ``pytest -n N`` (pytest-xdist, as ``make test`` runs the suite), the tests that start a real Ray run on
-    one worker, one after another (``--dist loadgroup``): two Rays at once on a 2-core machine only wait for CPUs."""
+    """With ``pytest -n N --dist loadgroup`` (pytest-xdist, as ``make test`` runs the suite), a module's tests run in
+    one worker, so that its module-scoped fixtures (a smoke run, a smoke study, trained models) are made once, and
+    the tests that start a real Ray all run in one worker, one after another: two Rays at once on a 2-core machine
+    only wait for each other's CPUs."""
     for item in items:
-        if item.get_closest_marker("ray") is not None:
-            item.add_marker(pytest.mark.xdist_group("ray"))
+        ray = item.get_closest_marker("ray") is not None
+        item.add_marker(pytest.mark.xdist_group("ray" if ray else item.nodeid.split("::")[0]))

@@ -31,6 +31,8 @@ run multitask 1 --preset multitask
 for S in 0 1; do
   run inner-lr-0.2 $S --inner-lr 0.2
   run inner-lr-0.05 $S --inner-lr 0.05
+done
+for S in 0 1; do  # three phases per iteration: about 1.5 times a one-step arm
   run two-steps-learned-lr $S --num-inner-steps 2 --learn-inner-lr
 done
 # the leading lever and today's tuned preset carried to 120 iterations on one seed (the paper preset's gain closed

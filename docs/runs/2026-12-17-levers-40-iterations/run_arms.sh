@@ -24,20 +24,21 @@ run() {  # name seed flags...
   fi
   echo "$(date -u +%T) done $dir rc=$?"
 }
-# the two-seed pairs of the leading levers first, then the rest, then the Fisher subsample (issue 22)
+# the two-seed pairs of the leading levers first, then what the tuned preset is chosen on, then the rest
 run learned-lr 1 --learn-inner-lr
 run no-adapt-log-std 1 --no-adapt-log-std
 run multitask 1 --preset multitask
-for S in 0 1; do
-  run inner-lr-0.2 $S --inner-lr 0.2
-  run inner-lr-0.05 $S --inner-lr 0.05
-done
 for S in 0 1; do  # three phases per iteration: about 1.5 times a one-step arm
   run two-steps-learned-lr $S --num-inner-steps 2 --learn-inner-lr
 done
 # the leading lever and today's tuned preset carried to 120 iterations on one seed (the paper preset's gain closed
-# only after about 120), then the Fisher subsample's learning runs (issue 22)
+# only after about 120): with the two-step arms, what the tuned preset is chosen on, so before the inner-lr seed-1 arms
 ITERATIONS=120 run learned-lr-120-iterations 0 --learn-inner-lr
 ITERATIONS=120 run linear-120-iterations 0
+for S in 0 1; do
+  run inner-lr-0.2 $S --inner-lr 0.2
+  run inner-lr-0.05 $S --inner-lr 0.05
+done
+# the Fisher subsample's learning runs (issue 22)
 run fisher-5 0 --fisher-subsample 5
 run fisher-5 1 --fisher-subsample 5

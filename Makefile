@@ -35,9 +35,10 @@ lint: install
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-# The suite in as many processes as there are usable cores, at most 4 (pytest-xdist; the tests that start Ray
-# share one of them). `python -m pytest` alone runs it in one process, as does `-n 0`.
-TEST_PROCESSES ?= auto
+# The suite in one process more than there are usable cores, at most 4 (pytest-xdist; the tests that start Ray
+# share one of them): many tests spend part of their time waiting for programs they start, and a third process
+# fills those waits on 2 cores. `python -m pytest` alone runs it in one process, as does `-n 0`.
+TEST_PROCESSES ?= $(shell echo $$(( $$(nproc) + 1 )))
 test: lint
 	$(BIN)/python -m pytest -n $(TEST_PROCESSES) --maxprocesses 4 --dist loadgroup
 

@@ -76,9 +76,20 @@ def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """With ``pytest -n N --dist loadgroup`` (pytest-xdist, as ``make test`` runs the suite), a module's tests run in
-    one worker, so that its module-scoped fixtures (a smoke run, a smoke study, trained models) are made once, and
-    the tests that start a real Ray all run in one worker, one after another: two Rays at once on a 2-core machine
-    only wait for each other's CPUs."""
+    one worker, so that its module-scoped fixtures (trained models) are made once; the modules that read the
+    session's smoke run share one worker, so that it is made once; and the tests that start a real Ray all run in
+    one worker, one after another: two Rays at once on a 2-core machine only wait for each other's CPUs."""
+    sharing = {module(item) for item in items if SHARED_SMOKE_RUN in getattr(item, "fixturenames", ())}
     for item in items:
         ray = item.get_closest_marker("ray") is not None
-        item.add_marker(pytest.mark.xdist_group("ray" if ray else item.nodeid.split("::")[0]))
+        group = "ray" if ray else SHARED_SMOKE_RUN if module(item) in sharing else module(item)
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+SHARED_SMOKE_RUN = "smoke_study"
+"""The session fixture of the suite's one smoke run (``tests/sb3_maml/conftest.py``): the modules that use it run in
+one worker, which makes it once."""
+
+
+def module(item: pytest.Item) -> str:
+    return item.nodeid.split("::")[0]

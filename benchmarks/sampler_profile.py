@@ -109,11 +109,11 @@ def profile_collection(steps: int, n_envs: int) -> tuple[dict[str, float], float
     params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), n_envs)
     meta_env = envs.envs[0].unwrapped
     meta_env.reset(seed=0)
-    for column in envs.envs:  # every family's Metaworld env in every column, as a worker has after a few iterations
-        for family in meta_env.families:
-            column.unwrapped._metaworld_env(family)
     sampler = VecEnvSampler(envs, policy)
-    sampler.collect(meta_env.sample_tasks(n_envs), params, steps, _continue, seed=0)
+    # Warm-up collections build the process's pooled Metaworld envs (ml10_gym.pool), as a worker has them after
+    # a few iterations; one episode each is enough.
+    for warm_up in range(3):
+        sampler.collect(meta_env.sample_tasks(n_envs), params, min(steps, 150), _continue, seed=warm_up * n_envs)
     # New tasks, as in the next meta-iteration (the collection reseeded the env that sample_tasks draws from).
     tasks = ml10_gym.tasks.sample_tasks(meta_env.families, n_envs, np.random.default_rng(1), 0)
     profile = cProfile.Profile()

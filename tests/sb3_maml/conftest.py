@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch as th
 
@@ -11,3 +13,15 @@ import tests.helpers  # noqa: F401  # registers TestBandit-v0
 @pytest.fixture(autouse=True)
 def _one_torch_thread() -> None:
     th.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The one smoke run of the suite: ``ml10-maml study --smoke`` (seeds 0 and 1, each a whole
+    ``reproduce --smoke`` with its video). ``seed-0/`` is the smoke run the CLI tests read; the modules that use
+    this fixture run in one xdist worker (the root conftest), so it is made once."""
+    from sb3_maml.app.cli import main
+
+    out = tmp_path_factory.mktemp("study")
+    assert main(["study", "--smoke", "--out", str(out), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+    return out

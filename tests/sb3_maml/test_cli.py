@@ -21,10 +21,9 @@ OUTPUTS = (*FIGURES, "results.json", "results.md")
 
 
 @pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("smoke")
-    assert main(["reproduce", "--out", str(out), "--smoke", "--no-progress-bar"]) == 0
-    return out
+def smoke_run(smoke_study: Path) -> Path:
+    """``reproduce --smoke`` of seed 0, as the smoke study ran it (conftest's ``smoke_study``)."""
+    return smoke_study / "seed-0"
 
 
 def test_reproduce_smoke_writes_every_output(smoke_run: Path) -> None:

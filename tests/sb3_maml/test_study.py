@@ -304,14 +304,6 @@ def test_aggregate_from_the_command_line_prints_nothing_at_exit_when_done(fixtur
 # --smoke end to end -------------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("study")
-    argv = ["study", "--smoke", "--out", str(out), "--no-progress-bar", "--no-video", "--bootstrap-reps", "200"]
-    assert main(argv) == 0
-    return out
-
-
 @pytest.mark.slow
 def test_study_smoke_runs_two_seeds_and_aggregates_them(smoke_study: Path) -> None:
     study = json.loads((smoke_study / "study.json").read_text())

@@ -3,6 +3,7 @@ record_video acting with a maml_trpo model after adaptation."""
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -31,7 +32,7 @@ ROOT = Path(__file__).parents[2]
 def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_path: Path) -> None:
     command = [sys.executable, "-m", "sb3_maml.app.zoo", "--algo", "maml_trpo", "--env", "MAML-PointNav-v0"]
     command += ["-n", "1600", "--seed", "0", "-f", str(tmp_path / "logs")]  # one iteration: 4 x 2 x 100 x 2
-    command += ["-params", "meta_batch_size:4", "episodes_per_task:2", "n_workers:1"]
+    command += ["-params", "meta_batch_size:4", "episodes_per_task:2", "n_workers:1", f"callback:{[SMALL_EVALUATION]}"]
     env = new_user_environment(tmp_path / "home")
     out = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -41,6 +42,32 @@ def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_
     assert (model.meta_batch_size, model.episodes_per_task) == (4, 2)  # the -params overrides
     assert model.inner_lr == 0.1 and model.baseline == "linear"  # from maml_trpo.yml
     assert "sb3_maml.callbacks.MetaEvalCallback" in (saved.parent / "MAML-PointNav-v0" / "config.yml").read_text()
+    history = json.loads((tmp_path / "eval.json").read_text())
+    assert [h["iteration"] for h in history] == [0, 1]  # evaluated before training and at its end
+
+
+SMALL_EVALUATION = {  # the config's PointNav evaluation (20 tasks x 20 episodes, twice) on 2 tasks x 1 episode
+    "sb3_maml.callbacks.MetaEvalCallback": {
+        "eval_env": "MAML-PointNav-v0",
+        "eval_freq": 25,
+        "n_tasks": 2,
+        "episodes_per_step": 1,
+        "history_path": "eval.json",
+    }
+}
+
+
+def test_the_zoo_config_builds_its_callbacks_without_a_deprecated_keyword() -> None:
+    import importlib
+    import warnings
+
+    for hyperparameters in yaml.safe_load(CONFIG.read_text()).values():
+        for entry in hyperparameters.get("callback", []):
+            ((path, kwargs),) = entry.items()
+            module, name = path.rsplit(".", 1)
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                getattr(importlib.import_module(module), name)(**kwargs)
 
 
 def test_launcher_turns_the_zoos_unadapted_eval_off_and_reads_its_config_only_for_maml_trpo() -> None:

@@ -26,7 +26,7 @@ ML10-train-v0:
         eval_env: ML10-test-v0
         eval_freq: 10
         n_tasks: 10
-        adaptation_steps: 1
+        num_inner_steps: 1
         episodes_per_step: 10
 
 # The 2-D navigation of the MAML paper (Finn et al., 2017): 20 tasks x 20 episodes x 100 steps, inner
@@ -47,5 +47,5 @@ MAML-PointNav-v0:
         eval_env: MAML-PointNav-v0
         eval_freq: 25
         n_tasks: 20
-        adaptation_steps: 1
+        num_inner_steps: 1
         episodes_per_step: 20

@@ -340,34 +340,24 @@ def evaluate_adaptation(
 
     :param env: a meta-env id, env or VecEnv. An id or an env draws the tasks in this process and is stepped by a
         sampler of the model's kind (worker processes, Ray: :func:`evaluation_sampler`), a VecEnv in this process.
-    :param seed: seed of the tasks, env resets and action noise. None draws the model's next evaluation seed
-        (:func:`evaluation_seed`): not from the training streams, so the training that follows is unchanged, and
-        the same for the n-th seed-less evaluation of the model and the n-th of its untrained baseline
-        (:func:`evaluate_untrained_baseline`), so that evaluated in turn both arms get the same tasks. The result
-        records the seed used.
+    :param seed: seed of the tasks, env resets and action noise. None: the model's next evaluation seed
+        (:func:`evaluation_seed`; training is unchanged, and the n-th seed-less evaluation of the model and of its
+        untrained baseline get the same tasks). The result records the seed used.
     :param sampler: for repeated evaluations, a sampler of copies of ``env`` kept across them
         (``evaluation_sampler(model, env)``; :class:`~sb3_maml.callbacks.MetaEvalCallback` keeps one).
     :param episodes_per_step: episodes per task collected before each inner step and after the last; the
         steps per phase are this times the env's ``max_episode_steps``.
     :param tasks: evaluate these tasks instead of sampling ``n_tasks``.
-    :param deterministic: report, in column k, a separate episode per task that acts with the mean of the policy
-        after k steps, from the reset of the sampled episodes the next inner step adapts on, instead of those
-        sampled episodes (the inner steps always adapt on sampled actions). One episode (``episodes`` records 1):
-        a reset is a function of the task for ML10 and MAML-PointNav (Metaworld's with the task's random vector
-        frozen, PointNav's at the origin), so more episodes of the mean would repeat it step for step; for an env
-        whose resets are random, this is the one from the seeded reset. The default, False, is the paper's
-        protocol: it collects trajectories, takes the gradient step on them and measures success and return on
-        the trajectories of the adapted policy, i.e. on sampled actions; garage's MAML-TRPO evaluator (the public
-        implementation of the paper's setup) also measures sampled episodes. True costs one more episode per
-        task and column, minus the last sampled phase.
-    :param protocol: ``"ours"`` (above) or ``"metaworld_plus"``: adapt on 10 episodes per step and report 3
-        separate episodes after each number of steps, ending at their first success, with means that weight
-        families equally (:func:`metaworld_plus_rollouts`; ``episodes_per_step`` is then unused). The result's
-        ``protocol`` and benchmark facts (:func:`benchmark_facts`) say which and how it counts.
+    :param deterministic: report in column k one episode per task acting with the mean of the policy after k steps
+        (from the reset of the sampled episodes the next step adapts on) instead of those sampled episodes; the
+        inner steps always adapt on sampled actions. False is the paper's protocol (docs/guide/reproduce.md says
+        why and what each costs).
+    :param protocol: ``"ours"`` (above) or ``"metaworld_plus"`` (:func:`metaworld_plus_rollouts`:
+        ``episodes_per_step`` is then unused); the result's ``protocol`` and :func:`benchmark_facts` say how it
+        counts.
     :param mean_action_episodes: also collect, for every column, one episode per task acting with the policy's mean
-        from the same reset as the column's reported episodes, for :attr:`AdaptationResult.mean_action_success`
-        (with ``episodes_per_step`` episodes per column, 1/``episodes_per_step`` more env steps; a deterministic
-        evaluation has it for free). :attr:`AdaptationResult.action_std` is recorded either way (it costs no step).
+        from the same reset as the column's reported episodes (:attr:`AdaptationResult.mean_action_success`;
+        1/``episodes_per_step`` more env steps). :attr:`AdaptationResult.action_std` is recorded either way.
     :param adaptation_steps: deprecated: ``num_inner_steps``.
     """
     num_inner_steps = renamed_keyword("adaptation_steps", adaptation_steps, "num_inner_steps", num_inner_steps)

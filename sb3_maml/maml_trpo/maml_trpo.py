@@ -20,14 +20,9 @@ from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
 from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
 from sb3_maml.global_state import torch_threads
-from sb3_maml.maml_trpo import step_sizes
 from sb3_maml.maml_trpo.deprecated import DeprecatedMethods
-from sb3_maml.maml_trpo.hyperparameters import (
-    PAPER_ITERATIONS,
-    PAPER_POLICY_KWARGS,
-    check_hyperparameters,
-    reported_steps,
-)
+from sb3_maml.maml_trpo.hyperparameters import PAPER_ITERATIONS, PAPER_POLICY_KWARGS, check_hyperparameters
+from sb3_maml.maml_trpo.interface import MetaLearnerInterface
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
 from sb3_maml.maml_trpo.persistence import ExactPersistence
 from sb3_maml.maml_trpo.policies import MlpPolicy
@@ -39,7 +34,7 @@ from sb3_maml.task_stream import TaskStream
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
 
-class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
+class MAMLTRPO(DeprecatedMethods, ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
     """Model-Agnostic Meta-Learning with a TRPO outer update; the defaults are the paper's ML10 configuration.
 
     One meta-iteration is one ``collect_rollouts`` and one ``train`` (:mod:`sb3_maml.maml_trpo` has the steps and
@@ -229,23 +224,8 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
         self._sampler = None
         self._task_stream.forget_source()
 
-    @property
-    def inner_step_sizes(self) -> list[dict[str, float]]:
-        """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
-        ``learn_inner_lr``); evaluations with more steps than were trained use the last step's."""
-        return step_sizes.step_sizes_by_name(
-            self.log_inner_lr, self._adapted_names, self.inner_lr, self.num_inner_steps
-        )
-
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_sampler", "_phases", "_progress_bar"]
-
-    def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
-        """Draw tasks (default ``meta_batch_size``) from the training env's task distribution
-        (:meth:`TaskStream.tasks <sb3_maml.task_stream.TaskStream.tasks>`: a copy of the env that is never stepped,
-        seeded once with the model's seed; for a VecEnv that is not a DummyVecEnv, its first sub-env)."""
-        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-        return self._task_stream.tasks(n_tasks or self.meta_batch_size, self.env)
 
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer | None, n_rollout_steps: int
@@ -327,31 +307,6 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
             params = self.initial_parameters(rollouts.n_tasks)
         return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts), step), params)
 
-    def initial_parameters(self, n_tasks: int) -> Params:
-        """The policy's current actor parameters, batched over ``n_tasks`` tasks (what each task adapts from)."""
-        return adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), n_tasks)
-
-    @property
-    def actor_parameter_names(self) -> tuple[str, ...]:
-        """The policy's actor parameters (what the inner and outer steps move), in the policy's order."""
-        return tuple(self._actor_names)
-
-    @property
-    def adapted_parameter_names(self) -> tuple[str, ...]:
-        """The actor parameters the inner step adapts (all of them, ``log_std`` aside with ``adapt_log_std=False``)."""
-        return tuple(self._adapted_names)
-
-    @property
-    def iterations_done(self) -> int:
-        """Meta-iterations completed (outer steps taken, accepted or not)."""
-        return int(self._n_updates)
-
-    def evaluation_seed(self, arm: str = "model") -> int:
-        """The next evaluation seed of ``arm`` (``"model"`` or ``"untrained_baseline"``), from a stream of the model's
-        own (:meth:`TaskStream.evaluation_seed <sb3_maml.task_stream.TaskStream.evaluation_seed>`): evaluating
-        changes no training."""
-        return self._task_stream.evaluation_seed(arm)
-
     def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
         """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
         previous ones (and the count goes to ``train/skipped_updates``), so no NaN ever acts in an env."""
@@ -365,11 +320,6 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
         if count:
             self.skipped_updates += count
             warnings.warn(message, RuntimeWarning, stacklevel=4)
-
-    def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
-        """A copy of the policy with one task's adapted ``params`` (batched over tasks, as :meth:`adapt` gives them):
-        ``predict`` works on it as usual."""
-        return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
 
     def train(self) -> None:
         """The outer TRPO step on the post-adaptation data, then the value-network fit."""
@@ -488,15 +438,3 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, OnPolicyAlgorithm):
             self._progress_bar = MetaProgressBarCallback()
             callback = with_progress_bar(callback, self._progress_bar)
         return super()._init_callback(callback, progress_bar=False)
-
-    @property
-    def reported_steps(self) -> int:
-        """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
-        for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
-        <sb3_maml.app.experiment.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
-        return reported_steps(self.num_inner_steps)
-
-    @property
-    def steps_per_iteration(self) -> int:
-        """Env steps of one meta-iteration: ``meta_batch_size * n_steps * (num_inner_steps + 1)``."""
-        return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)

@@ -39,8 +39,6 @@ RUN = [
     "smoke",
     "--iterations",
     "4",
-    "--episodes-per-task",
-    "4",
     "--checkpoint-freq",
     "1",
     "--eval-freq",

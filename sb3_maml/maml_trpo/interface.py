@@ -6,19 +6,22 @@ from __future__ import annotations
 from typing import Any
 
 import torch as th
-from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_maml import adaptation
 from sb3_maml.adaptation import Params
+from sb3_maml.advantages import PhaseBatch
 from sb3_maml.maml_trpo import step_sizes
 from sb3_maml.maml_trpo.hyperparameters import reported_steps
 from sb3_maml.task_stream import TaskStream
 
 
-class MetaLearnerInterface(BaseAlgorithm):
+class MetaLearnerInterface(OnPolicyAlgorithm):
     """Mixed into :class:`~sb3_maml.maml_trpo.MAMLTRPO` before SB3's ``OnPolicyAlgorithm``: read-only views of the
-    model and the parameters tasks adapt from."""
+    model and the parameters tasks adapt from, a fresh initialisation, and one meta-batch collected outside
+    ``learn``."""
 
     policy: ActorCriticPolicy
     meta_batch_size: int
@@ -29,6 +32,7 @@ class MetaLearnerInterface(BaseAlgorithm):
     _actor_names: list[str]
     _adapted_names: list[str]
     _task_stream: TaskStream
+    _phases: list[PhaseBatch]
 
     @property
     def actor_parameter_names(self) -> tuple[str, ...]:
@@ -86,3 +90,20 @@ class MetaLearnerInterface(BaseAlgorithm):
         """A copy of the policy with one task's adapted ``params`` (batched over tasks, as :meth:`adapt` gives them):
         ``predict`` works on it as usual."""
         return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
+
+    def reinitialise(self, seed: int) -> None:
+        """Rebuild the networks as at construction, from ``seed`` (the task stream stays the model's): the untrained
+        baseline of an evaluation."""
+        self.seed = seed
+        self._setup_model()
+
+    def collect_meta_batch(self, callback: MaybeCallback = None) -> tuple[PhaseBatch, ...]:
+        """Collect one meta-batch outside :meth:`learn` (to inspect it, or to time :meth:`train` on it): the logger
+        and callbacks are set up as ``learn`` sets them up, the env steps count towards ``num_timesteps``.
+
+        :return: the phases :meth:`train` steps on (empty if a callback stopped the collection)."""
+        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+        _, callback = self._setup_learn(self.steps_per_iteration, callback, reset_num_timesteps=False)
+        if not self.collect_rollouts(self.env, callback, None, self.n_steps):  # type: ignore[arg-type]  # no SB3 buffer
+            self._phases = []
+        return tuple(self._phases)

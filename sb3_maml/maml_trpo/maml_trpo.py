@@ -198,11 +198,6 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, MetaLearnerInterface, OnPoli
             self._task_stream = TaskStream(self.seed)
         self._sampler: Sampler | None = None  # built on first use: worker processes start then
 
-    def reinitialise(self, seed: int) -> None:
-        """Rebuild the networks as at construction, from ``seed`` (the task stream stays the model's)."""
-        self.seed = seed
-        self._setup_model()
-
     @property
     def sampler(self) -> Sampler:
         """The backend that collects meta-batches on the training env, built on first use
@@ -260,17 +255,6 @@ class MAMLTRPO(DeprecatedMethods, ExactPersistence, MetaLearnerInterface, OnPoli
             self.logger.record(f"time/sample_{part}_s", sum(p.rollouts.seconds.get(part, 0.0) for p in self._phases))
         self.logger.record("time/sampler_restarts", self.sampler.restarts)
         return True
-
-    def collect_meta_batch(self, callback: MaybeCallback = None) -> tuple[PhaseBatch, ...]:
-        """Collect one meta-batch outside :meth:`learn` (to inspect it, or to time :meth:`train` on it): the logger
-        and callbacks are set up as ``learn`` sets them up, the env steps count towards ``num_timesteps``.
-
-        :return: :attr:`phases` (empty if a callback stopped the collection); :meth:`train` takes the outer step."""
-        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
-        _, callback = self._setup_learn(self.steps_per_iteration, callback, reset_num_timesteps=False)
-        if not self.collect_rollouts(self.env, callback, None, self.n_steps):
-            self._phases = []
-        return self.phases
 
     def _step_hook(self, callback: BaseCallback) -> Any:
         def on_step(n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:

@@ -1,10 +1,9 @@
 """Process-global state that training touches: the global random generators SB3 seeds, torch's threads, and the
 numerics mode the native libraries pick by CPU.
 
-One definition each of capturing and restoring the generators (checkpoints, :meth:`MAMLTRPO.save`/``load``, which
-carry them in the model as ``_rng_states``), of running a block without disturbing them (evaluations, bootstrap
-intervals), and of the environment that makes results bitwise the same on every x86-64 CPU
-(:data:`PORTABLE_NUMERICS`).
+One definition each of capturing and restoring the generators (:meth:`MAMLTRPO.save`/``load`` carry them in the
+model), of running a block without disturbing them (evaluations, bootstrap intervals), and of the environment that
+makes results bitwise the same on every x86-64 CPU (:data:`PORTABLE_NUMERICS`).
 """
 
 from __future__ import annotations
@@ -33,25 +32,6 @@ def restore_rng_states(states: dict[str, Any]) -> None:
     th.set_rng_state(states["torch"])
     np.random.set_state(states["numpy"])  # noqa: NPY002
     random.setstate(states["python"])
-
-
-@contextlib.contextmanager
-def rng_states_attached(model: Any) -> Iterator[None]:
-    """Give ``model`` the global generators' states as ``_rng_states`` for the block (a save, which pickles them with
-    the model), and take them off again after it."""
-    model._rng_states = capture_rng_states()
-    try:
-        yield
-    finally:
-        del model._rng_states
-
-
-def restore_attached_rng_states(model: Any) -> None:
-    """Take the states :func:`rng_states_attached` saved off a loaded ``model`` and put the global generators back
-    as they were at the save (SB3's ``load`` reseeds them); a model saved without them leaves them as they are."""
-    states = model.__dict__.pop("_rng_states", None)
-    if states is not None:
-        restore_rng_states(states)
 
 
 @contextlib.contextmanager

@@ -18,7 +18,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_maml.checkpoints import load_intact
-from sb3_maml.global_state import restore_attached_rng_states, rng_states_attached
+from sb3_maml.global_state import capture_rng_states, restore_rng_states
 from sb3_maml.maml_trpo import step_sizes
 from sb3_maml.meta_env import given_meta_env
 
@@ -51,8 +51,11 @@ class ExactPersistence(BaseAlgorithm):
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
         """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
         exactly as the saved one would have (torch, numpy and Python's generators, the task stream)."""
-        with rng_states_attached(self):
+        self._rng_states = capture_rng_states()  # pickled with the model's attributes, taken off again after
+        try:
             super().save(path, exclude, include)
+        finally:
+            del self._rng_states
 
     @classmethod
     def load(
@@ -68,5 +71,7 @@ class ExactPersistence(BaseAlgorithm):
         """Load a model, as SB3's ``load``; ``env`` may also be a registered id, as in the constructor."""
         env = given_meta_env(env)
         model = load_intact(super().load, path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
-        restore_attached_rng_states(model)
+        states = model.__dict__.pop("_rng_states", None)  # SB3's load reseeded them; a model saved without: as is
+        if states is not None:
+            restore_rng_states(states)
         return model

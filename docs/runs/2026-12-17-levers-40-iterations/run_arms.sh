@@ -34,6 +34,8 @@ done
 # the leading lever and today's tuned preset carried to 120 iterations on one seed (the paper preset's gain closed
 # only after about 120): with the two-step arms, what the tuned preset is chosen on, so before the inner-lr seed-1 arms
 ITERATIONS=120 run learned-lr-120-iterations 0 --learn-inner-lr
+# two trained steps led the 40-iteration training gain on both seeds (+11.8 points against +8.6): carried too
+ITERATIONS=120 run two-steps-learned-lr-120-iterations 0 --num-inner-steps 2 --learn-inner-lr
 ITERATIONS=120 run linear-120-iterations 0
 for S in 0 1; do
   run inner-lr-0.2 $S --inner-lr 0.2

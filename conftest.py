@@ -80,13 +80,12 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     session's smoke run share one worker, so that it is made once; and the tests that start a real Ray all run in
     one worker, one after another: two Rays at once on a 2-core machine only wait for each other's CPUs."""
     sharing = {module(item) for item in items if SHARED_SMOKE_RUN in getattr(item, "fixturenames", ())}
-    groups = {}
+    groups: dict[pytest.Item, str] = {}
     for item in items:
         ray = item.get_closest_marker("ray") is not None
         groups[item] = "ray" if ray else SHARED_SMOKE_RUN if module(item) in sharing else module(item)
         item.add_marker(pytest.mark.xdist_group(groups[item]))
-    # The two longest groups first (xdist hands groups out in this order): started last, either one alone would
-    # outlast the rest of the suite.
+    # The two longest groups first (xdist hands groups out in this order), so that neither starts near the end.
     items.sort(key=lambda item: FIRST_GROUPS.index(groups[item]) if groups[item] in FIRST_GROUPS else len(FIRST_GROUPS))
 
 

@@ -58,16 +58,14 @@ SMALL_EVALUATION = {  # the config's PointNav evaluation (20 tasks x 20 episodes
 
 
 def test_the_zoo_config_builds_its_callbacks_without_a_deprecated_keyword() -> None:
-    import importlib
     import warnings
 
+    from rl_zoo3.utils import get_callback_list  # how the zoo builds them
+
     for hyperparameters in yaml.safe_load(CONFIG.read_text()).values():
-        for entry in hyperparameters.get("callback", []):
-            ((path, kwargs),) = entry.items()
-            module, name = path.rsplit(".", 1)
-            with warnings.catch_warnings():
-                warnings.simplefilter("error")
-                getattr(importlib.import_module(module), name)(**kwargs)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            assert get_callback_list(hyperparameters)
 
 
 def test_launcher_turns_the_zoos_unadapted_eval_off_and_reads_its_config_only_for_maml_trpo() -> None:

@@ -1,12 +1,14 @@
-"""Time from ``MAMLTRPO(...)`` to the first env steps of the first collection, this checkout beside another.
+"""Time from ``MAMLTRPO(...)`` to the first env steps of the first collection, and from the last steps to the
+end of the process: this checkout beside another.
 
     python -m benchmarks.first_step [--workers 1 2] [--against DIR]
 
 Each measurement runs in a fresh interpreter (imports done first, not counted): ``MAMLTRPO("MlpPolicy",
 "ML10-train-v0")`` at the paper's configuration, then two collections of one phase (20 tasks x 150 steps). The
 start-up is the construction plus the first collection minus the second (which has its workers and envs up):
-what a user waits before the first steps are taken. ``--against DIR`` runs the same in another checkout (e.g. a
-worktree of an older commit) in the same run, and prints the ratio.
+what a user waits before the first steps are taken. The stop is ``model.sampler.close()``; the exit is the time
+from the end of the script to the end of its process, as this process sees it. ``--against DIR`` runs the same in
+another checkout (e.g. a worktree of an older commit) in the same run, and prints the ratios.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 CHILD = """
@@ -36,8 +39,11 @@ def main():
         t = time.perf_counter()
         model.sampler.collect(tasks, params, 150, lambda *_: True, 0)
         times.append(time.perf_counter() - t)
+    t = time.perf_counter()
     model.sampler.close()
-    print(json.dumps({"construct": built - start, "first": times[0], "steady": times[1]}))
+    stop = time.perf_counter() - t
+    result = {"construct": built - start, "first": times[0], "steady": times[1], "stop": stop}
+    print(json.dumps({**result, "end": time.time()}), flush=True)
 
 if __name__ == "__main__":
     main()
@@ -49,8 +55,10 @@ def measure(checkout: Path, workers: int) -> dict[str, float]:
     out = subprocess.run(
         [sys.executable, "-c", CHILD, str(workers)], cwd=checkout, env=env, capture_output=True, text=True, check=True
     )
+    ended = time.time()
     result = json.loads(out.stdout.strip().splitlines()[-1])
     result["startup"] = result["construct"] + result["first"] - result["steady"]
+    result["exit"] = ended - result.pop("end")
     return result
 
 
@@ -60,20 +68,21 @@ def main() -> None:
     parser.add_argument("--against", type=Path, help="another checkout to measure in the same run")
     args = parser.parse_args()
     here = Path(__file__).resolve().parents[1]
-    header = ("checkout", "workers", "construct s", "1st phase s", "2nd phase s", "start-up s")
-    print(f"{header[0]:<28} {header[1]:>7} {header[2]:>11} {header[3]:>11} {header[4]:>11} {header[5]:>10}")
+    header = ("checkout", "workers", "construct s", "1st phase s", "2nd phase s", "start-up s", "stop s", "exit s")
+    print(f"{header[0]:<28} {header[1]:>7} " + " ".join(f"{h:>11}" for h in header[2:]))
     for workers in args.workers:
         rows = {"this checkout": measure(here, workers)}
         if args.against is not None:
             rows[str(args.against)] = measure(args.against, workers)
         for name, r in rows.items():
-            print(
-                f"{name:<28} {workers:>7} {r['construct']:>11.2f} {r['first']:>11.2f} {r['steady']:>11.2f} "
-                f"{r['startup']:>10.2f}"
-            )
+            columns = ("construct", "first", "steady", "startup", "stop", "exit")
+            print(f"{name:<28} {workers:>7} " + " ".join(f"{r[c]:>11.2f}" for c in columns))
         if args.against is not None:
-            ratio = rows[str(args.against)]["startup"] / rows["this checkout"]["startup"]
-            print(f"{'':<28} {workers:>7} start-up {ratio:.1f}x shorter than {args.against}")
+            for what, key in (("start-up", "startup"), ("stop", "stop"), ("exit", "exit")):
+                if rows["this checkout"][key] < 0.01:  # the in-process sampler has no workers to stop
+                    continue
+                ratio = rows[str(args.against)][key] / rows["this checkout"][key]
+                print(f"{'':<28} {workers:>7} {what} {ratio:.1f}x shorter than {args.against}")
 
 
 if __name__ == "__main__":

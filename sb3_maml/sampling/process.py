@@ -98,11 +98,16 @@ class _Worker:
         self.output.seek(0)
         return self.output.read().decode(errors="replace")[-limit:].strip()
 
-    def stop(self, grace: float = 0.0) -> None:
-        """End the process (asking first if ``grace`` > 0) and release its connection and output file."""
-        if grace > 0 and self.process.poll() is None:
+    def ask_to_close(self) -> None:
+        """Ask the process to close its envs and exit; :meth:`stop` waits for it."""
+        if self.process.poll() is None:
             with contextlib.suppress(BrokenPipeError, OSError):
                 self.conn.send(("close", None))
+
+    def stop(self, grace: float = 0.0) -> None:
+        """End the process (waiting up to ``grace`` s for it to exit, if asked to) and release its connection and
+        output file."""
+        if grace > 0:
             with contextlib.suppress(subprocess.TimeoutExpired):
                 self.process.wait(grace)
         if self.process.poll() is None:
@@ -122,9 +127,14 @@ def _deliver(worker: _Worker, message: Any) -> bool:
 
 
 def _stop_all(workers: list[_Worker | None], grace: float) -> None:
+    """Ask every worker to close, then wait for each (they close their envs at the same time), within ``grace`` s."""
+    for worker in workers:
+        if worker is not None:
+            worker.ask_to_close()
+    deadline = time.monotonic() + grace
     for rank, worker in enumerate(workers):
         if worker is not None:
-            worker.stop(grace)
+            worker.stop(max(deadline - time.monotonic(), 1e-3))
             workers[rank] = None
 
 

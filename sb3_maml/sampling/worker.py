@@ -8,13 +8,17 @@ requests:
 
 - ``("collect", (tasks, params, n_steps, seed, deterministic))`` -> ``("ok", (Rollouts, RecordedSteps))`` (the
   rollouts and the step hook's calls, to replay) or ``("error", text)``;
-- ``("close", None)`` -> exits.
+- ``("close", None)`` -> closes its envs and exits.
 
 Any other command is answered with an error. The worker exits when the connection closes (its parent is gone).
+It exits with :func:`os._exit` once its envs are closed and its output flushed, as multiprocessing's forked
+children do: the interpreter's teardown of torch, MuJoCo and Metaworld, which nothing needs then, is most of the
+time a worker takes to stop (``python -m benchmarks.first_step`` prints the stop beside the start-up).
 """
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import traceback
@@ -94,5 +98,12 @@ def _send(conn: Connection, message: tuple[str, Any]) -> bool:
     return True
 
 
+def exit_now(code: int) -> None:
+    """Flush the output and end the process without the interpreter's teardown."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main(int(sys.argv[1])))
+    exit_now(main(int(sys.argv[1])))

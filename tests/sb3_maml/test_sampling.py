@@ -132,6 +132,37 @@ def test_a_killed_worker_is_restarted_and_its_tasks_collected_again(tmp_path: An
     sampler.close()
 
 
+class RecordsClose(PointNavEnv):
+    """Writes a file named after its process when it is closed."""
+
+    folder = ""
+
+    def close(self) -> None:
+        import os
+        import tempfile
+
+        tempfile.NamedTemporaryFile(dir=self.folder, prefix=f"{os.getpid()}-", delete=False).close()
+        super().close()
+
+
+def test_closing_the_sampler_closes_every_workers_envs_before_the_workers_exit(tmp_path: Any) -> None:
+    import os
+
+    def factory() -> gym.Env:
+        env = RecordsClose()
+        env.folder = str(tmp_path)
+        return gym.wrappers.TimeLimit(env, 10)
+
+    sampler, params = worker_sampler(env_factory=factory)
+    sampler.collect(TASKS, params, 10, lambda *_: True, 0)
+    pids = sampler.pids
+    sampler.close()
+    assert sorted({int(path.name.split("-")[0]) for path in tmp_path.iterdir()}) == sorted(pids)
+    for pid in pids:  # gone, not left running
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
 class HangsOnce(PointNavEnv):
     """Hangs on its first step if a flag file exists (and removes it), as a stuck simulator would."""
 

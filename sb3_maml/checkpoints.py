@@ -105,6 +105,17 @@ def load_intact(
         ) from error
 
 
+def checkpoint_iterations(path: Path) -> int:
+    """The iterations a checkpoint was saved after, from its name (``maml_<iterations>_iterations.zip``).
+
+    :raises ValueError: for a name of another form.
+    """
+    match = CHECKPOINT_PATTERN.search(path.name)
+    if match is None:
+        raise ValueError(f"{path.name} is not a checkpoint's name (maml_<iterations>_iterations.zip)")
+    return int(match.group(1))
+
+
 def newest_checkpoint(directory: Path) -> Path:
     """The checkpoint with the most iterations in ``directory``.
 

@@ -77,6 +77,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     "corrupted-model": (lambda tmp: MAMLTRPO.load(corrupted(tmp)), ValueError, "model.zip.*truncated or corrupted"),
     "cli-flag": (lambda tmp: _parse(["train", "--out", str(tmp), "--inner-lr", "-1"]), 2, "must be > 0.0"),
     "resume-without-checkpoint": (lambda tmp: main(["train", "--resume", str(tmp)]), 2, "not a run directory"),
+    "resume-other-length": (
+        lambda tmp: main(["train", "--resume", str(_checkpointed_run(tmp, done=30)), "--iterations", "20"]),
+        2,
+        "has done 30 iterations .*--iterations 20 must be at least 30",
+    ),
     "sampler-option": (
         lambda tmp: main(["train", "--out", str(tmp), "--ray-address", "auto"]),
         2,
@@ -145,6 +150,20 @@ def _study_config(tmp: Path) -> bool:
 
     (tmp / "study_config.json").write_text(json.dumps({"config": dataclasses.asdict(CONFIGS["smoke"]), "seeds": [0]}))
     return True
+
+
+def _checkpointed_run(tmp: Path, done: int) -> Path:
+    """A run directory of the smoke configuration, as far as a resume's checks read it: its config.json and a
+    checkpoint's name saying ``done`` iterations."""
+    import dataclasses
+    import json
+
+    from sb3_maml.app.experiment import CONFIGS
+
+    (tmp / "checkpoints").mkdir()
+    (tmp / "checkpoints" / f"maml_{done:05d}_iterations.zip").write_bytes(b"")
+    (tmp / "config.json").write_text(json.dumps({"config": dataclasses.asdict(CONFIGS["smoke"]), "seed": 0}))
+    return tmp
 
 
 def _two_runs(tmp: Path) -> list[str]:

@@ -27,6 +27,7 @@ from sb3_maml.app.reporting.run_figures import lists_figures
 from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import IterationCheckpoint, MetaEvalCallback
 from sb3_maml.checkpoints import (
+    checkpoint_iterations,
     newest_checkpoint,
     run_logger,
     save_atomically,
@@ -239,12 +240,16 @@ def train(
     """Meta-train with held-out evaluations every ``eval_freq`` iterations; logs and checkpoints go to ``out``.
 
     With ``resume``, continue ``out`` from its newest checkpoint (with the configuration and seed it was
-    started with): the result is the same as that of an uninterrupted run. ``sampling`` chooses the backend
-    (recorded in config.json; a resume may use another).
+    started with): the result is the same as that of an uninterrupted run. ``config`` may then differ from the
+    run's in ``iterations`` alone, which continues the run to that length (:func:`check_extension`): the first
+    iterations of a longer run are those of the shorter one. ``sampling`` chooses the backend (recorded in
+    config.json; a resume may use another).
     """
     # One thread outside the outer step: small networks gain nothing from more, and a fixed count keeps
     # float reductions, hence results, the same on every machine and across a resume.
     th.set_num_threads(1)
+    if resume:
+        check_extension(out, config)
     env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
     history_path = out / "eval_history.json"
     if resume:
@@ -254,7 +259,7 @@ def train(
         done = model.iterations_done
         history = truncated_history(history_path, done)
         model.set_logger(run_logger(out, iteration=done, purge_step=model.num_timesteps + 1))
-        record_resume(out / "config.json")
+        record_resume(out / "config.json", iterations=config.iterations)
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:
         out.mkdir(parents=True, exist_ok=True)
@@ -394,6 +399,40 @@ def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed
         logger.warning("no adaptation videos: %s", error)
         return []
     return [v.summary() for v in videos]
+
+
+def check_extension(out: Path, config: ExperimentConfig) -> None:
+    """Check that resuming the run in ``out`` with ``config`` changes at most its length, to no fewer iterations
+    than its newest checkpoint has done, and that no final evaluation of the old length would be left beside it.
+
+    :raises ValueError: saying what differs and what is allowed.
+    :raises FileNotFoundError: if ``out`` is not a run directory or has no checkpoint.
+    """
+    started, _ = load_run(out)
+    done = checkpoint_iterations(newest_checkpoint(out / "checkpoints"))
+    others = [
+        f"{name}: {value!r} there, {getattr(config, name)!r} asked"
+        for name, value in dataclasses.asdict(started).items()
+        if name != "iterations" and getattr(config, name) != value
+    ]
+    if others:
+        raise ValueError(
+            f"{out} was started with another configuration ({'; '.join(others)}): a resume may change only "
+            "--iterations (the run's length)"
+        )
+    if config.iterations == started.iterations:
+        return
+    if config.iterations < done:
+        raise ValueError(
+            f"{out} has done {done} iterations (its newest checkpoint): --iterations {config.iterations} must be at "
+            f"least {done}"
+        )
+    if (out / "final_evaluation.json").exists():
+        raise ValueError(
+            f"{out} holds the final evaluation of its {started.iterations} iterations: continue a copy of the "
+            f"directory without final_evaluation.json to {config.iterations} iterations, so that it is not left "
+            "beside a longer run"
+        )
 
 
 def load_run(out: Path) -> tuple[ExperimentConfig, int]:

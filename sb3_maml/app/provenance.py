@@ -86,14 +86,21 @@ def provenance() -> dict[str, Any]:
     return record
 
 
-def record_resume(config_path: Path) -> None:
+def record_resume(config_path: Path, iterations: int | None = None) -> None:
     """Append this code's :func:`provenance` to the ``resumes`` of a run's ``config.json``.
 
     A resume never fails for other versions or another commit than the run was started (or last resumed) with:
     the differences are logged as a warning, and every record is kept, the start's at the top level and each
     resume's, with its time, in ``resumes``.
+
+    :param iterations: a new length of the run, written into its configuration; the resume's record keeps the
+        length before and after (``"iterations": [before, after]``).
     """
     config = json.loads(config_path.read_text())
+    change = {}
+    if iterations is not None and iterations != config["config"]["iterations"]:
+        change = {"iterations": [config["config"]["iterations"], iterations]}
+        config["config"]["iterations"] = iterations
     now = provenance()
     before = (config.get("resumes") or [config])[-1]
     versions = before.get("versions", {})
@@ -106,7 +113,7 @@ def record_resume(config_path: Path) -> None:
             config_path.parent,
             "; ".join(changed),
         )
-    config["resumes"] = [*config.get("resumes", []), {**now, "resumed": time.ctime()}]
+    config["resumes"] = [*config.get("resumes", []), {**now, "resumed": time.ctime(), **change}]
     write_json_atomic(config_path, config)
 
 

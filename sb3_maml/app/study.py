@@ -87,9 +87,13 @@ def check_seed_run(run: Path, config: ExperimentConfig, seed: int) -> None:
     if started_seed != seed:
         differences.append(f"seed: {started_seed} there, {seed} asked")
     if differences:
+        shorter = differences == [f"iterations: {started.iterations!r} there, {config.iterations!r} asked"]
+        if shorter and started.iterations < config.iterations and not is_finished(run):
+            what = f"continue it to the study's length first (`ml10-maml train --resume {run} --iterations N`)"
+        else:
+            what = "continue it with the options it was started with (or `ml10-maml study --resume` its study)"
         raise ValueError(
-            f"{run} was started with another configuration ({'; '.join(differences)}); continue it with the "
-            "options it was started with (or `ml10-maml study --resume` its study), or use another --out"
+            f"{run} was started with another configuration ({'; '.join(differences)}); {what}, or use another --out"
         )
 
 

@@ -10,7 +10,7 @@ import torch as th
 from sb3_maml import MAMLTRPO
 from sb3_maml.baselines import BASELINES
 from tests.fresh_home import new_user_environment
-from tests.helpers import TINY, point_nav
+from tests.helpers import POINT_NAV_RUN, TINY, point_nav
 
 
 def tiny(**overrides: object) -> MAMLTRPO:
@@ -88,6 +88,32 @@ def test_kill_minus_nine_then_resume_ends_as_an_uninterrupted_run(tmp_path: Path
     assert tensorboard_steps(killed) == tensorboard_steps(straight)  # the killed run's extra events are purged
 
 
+def test_a_run_continued_to_more_iterations_ends_as_a_run_of_that_length_from_the_start(tmp_path: Path) -> None:
+    import dataclasses
+    import json
+
+    from sb3_maml.app.cli import main
+    from sb3_maml.app.experiment import Sampling, train
+
+    config = dataclasses.replace(POINT_NAV_RUN, iterations=3, learn_inner_lr=True)  # its step sizes continue too
+    straight, short = tmp_path / "straight", tmp_path / "short"
+    train(straight, config, progress_bar=False, sampling=Sampling(n_workers=1))
+    train(short, dataclasses.replace(config, iterations=1), progress_bar=False, sampling=Sampling(n_workers=1))
+    assert main(["train", "--resume", str(short), "--iterations", "3", "--n-workers", "1", "--no-progress-bar"]) == 0
+
+    a, b = MAMLTRPO.load(straight / "model.zip"), MAMLTRPO.load(short / "model.zip")
+    for key, value in a.policy.state_dict().items():
+        assert th.equal(b.policy.state_dict()[key], value), key
+    assert th.equal(a.log_inner_lr, b.log_inner_lr)
+    assert iterations_logged(short) == [1, 2, 3] == iterations_logged(straight)
+    history = [
+        [h["iteration"] for h in json.loads((run / "eval_history.json").read_text())] for run in (short, straight)
+    ]
+    assert history[0] == history[1] == [0, 1, 2, 3]
+    record = json.loads((short / "config.json").read_text())
+    assert record["config"]["iterations"] == 3 and record["resumes"][-1]["iterations"] == [1, 3]
+
+
 def tensorboard_steps(run: Path) -> list[int]:
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -104,8 +130,8 @@ def test_resume_without_a_checkpoint_is_refused(tmp_path: Path, caplog: pytest.L
     (tmp_path / "config.json").write_text('{"config": {}, "seed": 0}')
     assert main(["train", "--resume", str(tmp_path)]) == 2
     assert "no checkpoint" in caplog.text
-    assert main(["train", "--resume", str(tmp_path), "--iterations", "9"]) == 2
-    assert "drop --iterations" in caplog.text
+    assert main(["train", "--resume", str(tmp_path), "--iterations", "9", "--inner-lr", "0.2"]) == 2
+    assert "(--iterations may change its length); drop --inner-lr" in caplog.text
 
 
 @pytest.mark.parametrize("damage", ["truncate", "garbage"])

@@ -258,8 +258,10 @@ def test_seed_states_read_from_the_directories_when_a_study_is_continued(fixture
     states = {job.seed: job.state for job in plan(fixture_study, [0, 3, 4, 5], config)}
     assert states == {0: "finished", 3: "interrupted", 4: "new", 5: "new"}
     assert seed_state(fixture_study / "seed-9") == "new"
-    with pytest.raises(ValueError, match="iterations: 2 there, 3 asked"):
-        check_seed_run(fixture_study / "seed-0", dataclasses.replace(config, iterations=3), 0)
+    with pytest.raises(ValueError, match=r"iterations: 2 there, 3 asked\); continue it with the options"):
+        check_seed_run(fixture_study / "seed-0", dataclasses.replace(config, iterations=3), 0)  # finished
+    with pytest.raises(ValueError, match=r"3 asked\); continue it to the study's length first .*--iterations N"):
+        check_seed_run(fixture_study / "seed-3", dataclasses.replace(config, iterations=3), 3)  # a shorter run
     with pytest.raises(ValueError, match="seed: 0 there, 1 asked"):
         check_seed_run(fixture_study / "seed-0", config, 1)
 

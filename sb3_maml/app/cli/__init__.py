@@ -161,14 +161,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             resume = args.resume is not None
             overrides = given_overrides(args)
-            if resume and (overrides or getattr(args, "smoke", False)):
+            fixed = [k for k in overrides if k != "iterations"]
+            if resume and (fixed or getattr(args, "smoke", False)):
                 raise ValueError(
-                    f"--resume continues a run with the configuration it was started with; drop "
-                    f"{', '.join('--' + k.replace('_', '-') for k in overrides) or '--smoke'}"
+                    f"--resume continues a run with the configuration it was started with (--iterations may "
+                    f"change its length); drop {', '.join('--' + k.replace('_', '-') for k in fixed) or '--smoke'}"
                 )
             if resume:
                 config, seed = experiment.load_run(args.resume)
-                experiment.newest_checkpoint(args.resume / "checkpoints")  # fail now, not after set-up
+                if args.iterations is not None:
+                    config = dataclasses.replace(config, iterations=args.iterations)
+                experiment.check_extension(args.resume, config)  # fail now, not after set-up
                 out = args.resume
             else:
                 config, seed, out = run_config(args), args.seed, args.out

@@ -204,7 +204,8 @@ def run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
         "--resume",
         type=Path,
         metavar="DIR",
-        help="continue the run in DIR from its newest checkpoint, with the configuration and seed it was started with",
+        help="continue the run in DIR from its newest checkpoint, with the configuration and seed it was started "
+        "with; --iterations N as well continues it to N iterations (its first iterations are those of the run so far)",
     )
 
 

@@ -41,6 +41,7 @@ import shlex
 import subprocess
 import sys
 import time
+import traceback
 from pathlib import Path
 from typing import Any
 
@@ -80,13 +81,21 @@ def digest(model: MAMLTRPO) -> str:
 
 
 def train(env: str, options: dict[str, Any], record_fisher: bool) -> dict[str, Any]:
-    """Run one case in this process (the child :func:`run_case` starts): 3 PointNav or 2 ML10 iterations on one
+    """Run one case in this process (the child :func:`run_cases` starts): 3 PointNav or 2 ML10 iterations on one
     core and one torch thread; the final parameters' digest, the ATen kernels used, whether the outer steps
     replayed a recorded Fisher pass, and the seconds ``learn`` took."""
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # a parallel sampler's outer step uses every core
     th.set_num_threads(1)
+    default = fisher.TRACE_MIN_SAMPLES
     if record_fisher:
         fisher.TRACE_MIN_SAMPLES = 0  # record at any size: these runs are small
+    try:
+        return _train(env, options)
+    finally:
+        fisher.TRACE_MIN_SAMPLES = default
+
+
+def _train(env: str, options: dict[str, Any]) -> dict[str, Any]:
     if env == "ML10":
         model = MAMLTRPO("MlpPolicy", "ML10-train-v0", **ML10, **{"n_workers": 1, **options})
         iterations = 2
@@ -112,24 +121,40 @@ def child_environment(portable: bool) -> dict[str, str]:
     return portable_numerics_env(environment) if portable else environment
 
 
-def run_case(env: str, options: dict[str, Any], record_fisher: bool = False, portable: bool = True) -> dict[str, Any]:
-    """:func:`train` in a fresh interpreter, started under the portable numerics mode (or, with ``portable``
-    false, without it: this machine's own kernels). The libraries read the mode when they load, so it cannot be
-    set in this process, which has loaded them."""
-    case = json.dumps({"env": env, "options": options, "record_fisher": record_fisher})
+def run_cases(cases: dict[str, dict[str, Any]], portable: bool = True) -> dict[str, dict[str, Any]]:
+    """:func:`train` for each case (``{"env", "options", "record_fisher"}``), one after another in one fresh
+    interpreter, started under the portable numerics mode (or, with ``portable`` false, without it: this machine's
+    own kernels). The libraries read the mode when they load, so it cannot be set in this process, which has
+    loaded them. A case that raised gives ``{"error": its traceback}``, and the others still run."""
     done = subprocess.run(
-        [sys.executable, "-m", MODULE, case],
+        [sys.executable, "-m", MODULE, json.dumps(cases)],
         cwd=ROOT,
         env=child_environment(portable),
         capture_output=True,
         text=True,
-        timeout=600,
+        timeout=900,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    result: dict[str, Any] = json.loads(done.stdout.splitlines()[-1])
-    if portable:
-        assert result["cpu_capability"] == "DEFAULT", f"ATen ran its {result['cpu_capability']} kernels instead"
-    return result
+    results: dict[str, dict[str, Any]] = json.loads(done.stdout.splitlines()[-1])
+    for result in results.values():
+        if portable and "error" not in result:
+            assert result["cpu_capability"] == "DEFAULT", f"ATen ran its {result['cpu_capability']} kernels instead"
+    return results
+
+
+def run_case(env: str, options: dict[str, Any], record_fisher: bool = False, portable: bool = True) -> dict[str, Any]:
+    """One case of :func:`run_cases`, alone in its interpreter."""
+    return run_cases({"case": {"env": env, "options": options, "record_fisher": record_fisher}}, portable)["case"]
+
+
+def child_main(cases: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    results = {}
+    for name, case in cases.items():
+        try:
+            results[name] = train(**case)
+        except Exception:
+            results[name] = {"error": traceback.format_exc()}
+    return results
 
 
 PINNED = [
@@ -145,18 +170,38 @@ PINNED = [
 ]
 
 
+ONE_ULP_LARGER = {"env": "PointNav", "options": {"inner_lr": ONE_ULP_LARGER_INNER_LR}, "record_fisher": False}
+
+
+@pytest.fixture(scope="module")
+def pinned_runs() -> dict[str, dict[str, Any]]:
+    """Every case of :data:`PINNED`, and the one-ulp-larger step, one after another in one portable child: each
+    case must end with its digest whatever ran before it in the process (the first runs as it would alone; the
+    digests were pinned one case per interpreter)."""
+    cases = {
+        param.id: dict(zip(("env", "options", "record_fisher"), param.values[:3], strict=True)) for param in PINNED
+    }
+    return run_cases({**cases, "one ulp larger": ONE_ULP_LARGER})
+
+
 @pytest.mark.parametrize(("env", "options", "record_fisher", "expected"), PINNED)
 def test_short_runs_end_with_the_pinned_parameters_on_every_x86_64_cpu(
-    env: str, options: dict[str, Any], record_fisher: bool, expected: str
+    env: str,
+    options: dict[str, Any],
+    record_fisher: bool,
+    expected: str,
+    pinned_runs: dict[str, dict[str, Any]],
+    request: pytest.FixtureRequest,
 ) -> None:
-    result = run_case(env, options, record_fisher)
+    result = pinned_runs[request.node.callspec.id]
+    assert "error" not in result, result.get("error")
     if record_fisher:
         assert result["replayed_recording"], "the run did not replay a recording"
     assert result["digest"] == expected
 
 
-def test_a_one_ulp_larger_inner_step_ends_with_other_parameters() -> None:
-    assert run_case("PointNav", {"inner_lr": ONE_ULP_LARGER_INNER_LR})["digest"] != SECOND_ORDER
+def test_a_one_ulp_larger_inner_step_ends_with_other_parameters(pinned_runs: dict[str, dict[str, Any]]) -> None:
+    assert pinned_runs["one ulp larger"]["digest"] != SECOND_ORDER
 
 
 def test_the_reproducibility_page_exports_the_portable_numerics_mode() -> None:
@@ -169,4 +214,4 @@ def test_the_reproducibility_page_exports_the_portable_numerics_mode() -> None:
 
 
 if __name__ == "__main__":
-    print(json.dumps(train(**json.loads(sys.argv[1]))))
+    print(json.dumps(child_main(json.loads(sys.argv[1]))))

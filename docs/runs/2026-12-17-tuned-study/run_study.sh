@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Issue 21 section 5: the tuned preset's study (3 seeds x 300 iterations) and the multi-task control (2 seeds x 300),
+# one run after another; re-running continues where it stopped (every run is checkpointed every 10 iterations).
+#   CODE=<a git archive export of the code> ./run_study.sh
+# Runs that the lever comparison already made with the same configuration and seed are continued to 300 iterations
+# (`train --resume DIR --iterations 300`: their first iterations are those of the 300-iteration run) instead of
+# being trained again from the start: seed 0 from its 120-iteration run, seed 1 and the control's seeds from their
+# 40-iteration runs (copies, in the study's directory; the published runs stay as they are).
+set -u
+CODE=${CODE:?export the code first: git archive HEAD | tar -x -C DIR, then CODE=DIR}
+PY=${PY:-/work/main/.venv/bin/python}
+LEVERS=$(cd "$(dirname "$0")/../2026-12-17-levers-40-iterations" && pwd)  # the published lever runs
+OUT=${OUT:-$HOME/ml10-runs}
+CLI=sb3_maml.app.cli
+cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
+continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations
+  local dest=$1/seed-$2 src=$3
+  if [ ! -d $dest ]; then
+    [ -f $src/config.json ] || { echo "no run in $src: seed $2 starts afresh in the study"; return; }
+    mkdir -p $dest/checkpoints
+    cp $src/config.json $src/progress.csv $src/eval_history.json $dest/
+    cp $src/events.out.tfevents.* $dest/ 2>/dev/null
+    if ls $src/checkpoints/maml_*_iterations.zip > /dev/null 2>&1; then
+      cp $src/checkpoints/maml_*_iterations.zip $dest/checkpoints/
+    else  # a published run keeps its final model only: the same state as its last checkpoint
+      local n=$($PY -c "import json, sys; print(json.load(open(sys.argv[1]))['config']['iterations'])" $src/config.json)
+      cp $src/model.zip $dest/checkpoints/$(printf 'maml_%05d_iterations.zip' $n)
+    fi
+  fi
+  [ -f $dest/checkpoints/maml_00300_iterations.zip ] || cli train --resume $dest --iterations 300 >> $dest.log 2>&1
+}
+# The tuned preset: what the 120-iteration comparison chose (TUNED_FLAGS, and the two runs it continues).
+TUNED_FLAGS=${TUNED_FLAGS?the flags of the chosen arm over --preset tuned (may be empty), e.g. "--learn-inner-lr"}
+TUNED_SEED0=${TUNED_SEED0:?the chosen arm's 120-iteration run}
+TUNED_SEED1=${TUNED_SEED1:?the chosen arm's 40-iteration seed-1 run}
+continued $OUT/study-tuned 0 $TUNED_SEED0
+continued $OUT/study-tuned 1 $TUNED_SEED1
+cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds 0 1 2 >> $OUT/study-tuned.log 2>&1
+continued $OUT/study-multitask 0 $LEVERS/multitask-seed0
+continued $OUT/study-multitask 1 $LEVERS/multitask-seed1
+cli study --out $OUT/study-multitask --preset multitask --seeds 0 1 >> $OUT/study-multitask.log 2>&1

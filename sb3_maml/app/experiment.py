@@ -410,11 +410,7 @@ def check_extension(out: Path, config: ExperimentConfig) -> None:
     """
     started, _ = load_run(out)
     done = checkpoint_iterations(newest_checkpoint(out / "checkpoints"))
-    others = [
-        f"{name}: {value!r} there, {getattr(config, name)!r} asked"
-        for name, value in dataclasses.asdict(started).items()
-        if name != "iterations" and getattr(config, name) != value
-    ]
+    others = config_differences(started, dataclasses.replace(config, iterations=started.iterations))
     if others:
         raise ValueError(
             f"{out} was started with another configuration ({'; '.join(others)}): a resume may change only "
@@ -433,6 +429,16 @@ def check_extension(out: Path, config: ExperimentConfig) -> None:
             f"directory without final_evaluation.json to {config.iterations} iterations, so that it is not left "
             "beside a longer run"
         )
+
+
+def config_differences(there: ExperimentConfig, asked: ExperimentConfig) -> list[str]:
+    """Each field in which two configurations differ, as ``"name: <there> there, <asked> asked"``.
+
+    >>> config_differences(CONFIGS["paper"], dataclasses.replace(CONFIGS["paper"], iterations=40))
+    ['iterations: 300 there, 40 asked']
+    """
+    a, b = dataclasses.asdict(there), dataclasses.asdict(asked)
+    return [f"{key}: {a[key]!r} there, {b[key]!r} asked" for key in a if a[key] != b[key]]
 
 
 def load_run(out: Path) -> tuple[ExperimentConfig, int]:

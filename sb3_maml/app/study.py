@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from sb3_maml.app.experiment import ExperimentConfig, Sampling, load_run, reproduce
+from sb3_maml.app.experiment import ExperimentConfig, Sampling, config_differences, load_run, reproduce
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
@@ -69,12 +69,6 @@ def seed_state(run: Path) -> SeedState:
     return "interrupted" if has_checkpoint(run) else "new"
 
 
-def _differences(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
-    return [
-        f"{key}: {a.get(key)!r} there, {b.get(key)!r} asked" for key in sorted({*a, *b}) if a.get(key) != b.get(key)
-    ]
-
-
 def check_seed_run(run: Path, config: ExperimentConfig, seed: int) -> None:
     """Refuse a seed directory started with another configuration or seed than the study's.
 
@@ -83,12 +77,16 @@ def check_seed_run(run: Path, config: ExperimentConfig, seed: int) -> None:
     if not (run / "config.json").is_file():
         return
     started, started_seed = load_run(run)
-    differences = _differences(dataclasses.asdict(started), dataclasses.asdict(config))
+    differences = config_differences(started, config)
     if started_seed != seed:
         differences.append(f"seed: {started_seed} there, {seed} asked")
     if differences:
-        shorter = differences == [f"iterations: {started.iterations!r} there, {config.iterations!r} asked"]
-        if shorter and started.iterations < config.iterations and not is_finished(run):
+        only_shorter = (
+            started_seed == seed
+            and started.iterations < config.iterations
+            and not config_differences(started, dataclasses.replace(config, iterations=started.iterations))
+        )
+        if only_shorter and not is_finished(run):
             what = f"continue it to the study's length first (`ml10-maml train --resume {run} --iterations N`)"
         else:
             what = "continue it with the options it was started with (or `ml10-maml study --resume` its study)"
@@ -156,7 +154,7 @@ def study_seeds(out: Path, seeds: Sequence[int], config: ExperimentConfig) -> li
         return list(seeds)
     data = json.loads(path.read_text())
     started = ExperimentConfig.from_record(data["config"])  # fields added since the study started: defaults
-    differences = _differences(dataclasses.asdict(started), dataclasses.asdict(config))
+    differences = config_differences(started, config)
     if differences:
         raise ValueError(
             f"the study in {out} was started with another configuration ({'; '.join(differences)}); "

@@ -67,7 +67,9 @@ def start_local_ray() -> None:
 
 SLOT = {"actor_options": {"num_cpus": 0, "resources": {"slot": 1}}}
 """Actors of one of the module Ray's two slots: for the tests of what happens when actors cannot all start (the
-CPUs' use depends on the other tests' samplers and on when Ray has released their actors; the slots' does not)."""
+CPUs' use depends on the other tests' samplers and on when Ray has released their actors; the slots' does not).
+Samplers that must start keep the default ``startup_timeout`` (300 s): on a 2-core machine running the suite in
+3 processes, two actors once took more than 60 s to start."""
 
 
 @pytest.fixture(scope="module")
@@ -369,7 +371,7 @@ def test_a_sampler_that_cannot_start_releases_the_actors_it_started(with_ray: No
     with pytest.raises(RuntimeError, match="did not start within startup_timeout=10 s") as failure:
         RaySampler(factory, POLICY, 3, startup_timeout=10.0, **SLOT)  # two actors start, the third finds no slot
     # The error is kept (as a notebook or a log handler keeps it), and with it the failed sampler.
-    sampler = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)  # the slots are free again
+    sampler = RaySampler(factory, POLICY, 2, **SLOT)  # the slots are free again
     sampler.close()
     assert failure.value
 
@@ -377,16 +379,16 @@ def test_a_sampler_that_cannot_start_releases_the_actors_it_started(with_ray: No
 def test_a_sampler_dropped_without_close_releases_its_actors(with_ray: None) -> None:
     import gc
 
-    collect(RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT))
+    collect(RaySampler(factory, POLICY, 2, **SLOT))
     gc.collect()
-    sampler = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)
+    sampler = RaySampler(factory, POLICY, 2, **SLOT)
     sampler.close()
 
 
 def test_samplers_of_one_process_share_their_actors_so_training_and_evaluation_fit_the_cluster(
     with_ray: None,
 ) -> None:
-    training = RaySampler(factory, POLICY, 2, startup_timeout=60.0, **SLOT)  # takes both slots
+    training = RaySampler(factory, POLICY, 2, **SLOT)  # takes both slots
     evaluation = RaySampler(fails_once_factory("", "die"), POLICY, 2, startup_timeout=10.0, **SLOT)  # other envs
     pids = [ray.get([actor.ready.remote() for actor in s._actors]) for s in (training, evaluation)]
     assert pids[0] == pids[1]  # one set of actors

@@ -36,7 +36,7 @@ done
 ITERATIONS=120 run learned-lr-120-iterations 0 --learn-inner-lr
 # two trained steps led the 40-iteration training gain on both seeds (+11.8 points against +8.6): carried too
 ITERATIONS=120 run two-steps-learned-lr-120-iterations 0 --num-inner-steps 2 --learn-inner-lr
-ITERATIONS=120 run linear-120-iterations 0
+# then the tuned study (../2026-12-17-tuned-study/run_study.sh) may go first: what follows completes the table
 for S in 0 1; do
   run inner-lr-0.2 $S --inner-lr 0.2
   run inner-lr-0.05 $S --inner-lr 0.05
@@ -44,3 +44,5 @@ done
 # the Fisher subsample's learning runs (issue 22)
 run fisher-5 0 --fisher-subsample 5
 run fisher-5 1 --fisher-subsample 5
+# today's tuned preset to 120 iterations too, the reference of the two above
+ITERATIONS=120 run linear-120-iterations 0

@@ -15,6 +15,8 @@ and its own ffmpeg binary; Pillow for the captions and the gif).
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -31,6 +33,7 @@ from ml10_gym import TEST_TASKS, get_task
 from ml10_gym.rendering import ensure_gl_backend
 from ml10_gym.tasks import GOALS_PER_FAMILY, check_family
 from sb3_maml.evaluation import adaptation_rollouts
+from sb3_maml.sampling import LocalSampler
 
 logger = logging.getLogger(__name__)
 
@@ -242,11 +245,11 @@ def adaptation_video(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     task = get_task(family, task_index, benchmark_seed)
-    adapt_env = gym.make(f"ML10-{family}-v0", max_episode_steps=max_episode_steps)
-    try:
-        _, params = adaptation_rollouts(model, [task], env=adapt_env, num_inner_steps=steps, seed=seed)
-    finally:
-        adapt_env.close()
+    # One task, stepped in this process: worker processes would take longer to start than its episodes take, and
+    # the rollouts do not depend on where they are collected.
+    make_env = functools.partial(gym.make, f"ML10-{family}-v0", max_episode_steps=max_episode_steps)
+    with contextlib.closing(LocalSampler(make_env, model.policy)) as sampler:
+        _, params = adaptation_rollouts(model, [task], num_inner_steps=steps, seed=seed, sampler=sampler)
     policies = [(0, model.policy), (steps, model.adapted_policy(params, task_index=0))]
     episodes = [
         render_episode(policy, family, task, k, seed=seed, max_episode_steps=max_episode_steps, size=size)

@@ -20,6 +20,7 @@ from ml10_gym.tasks import (
     sample_tasks,
     task_from_metaworld,
 )
+from ml10_gym.validation import check_int
 
 ObsType = npt.NDArray[np.float64]
 ActType = npt.NDArray[np.float32]
@@ -72,11 +73,15 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     :param width: render width in pixels.
     :param height: render height in pixels.
     :param camera_name: a Metaworld camera (e.g. ``"corner"``), or None for the default.
+    :param shadow_size: the side in pixels of MuJoCo's square shadow map when rendering, or None for the model's
+        own (4096). Rendering in software (EGL or OSMesa without a GPU) spends most of a frame on it: 1024 renders
+        about 1.7 times as fast, with coarser shadow edges.
     :param fast: step :mod:`ml10_gym.fast`'s subclasses of the Metaworld envs, which give identical results
         faster; False uses Metaworld's stock classes.
     :param reward_function_version: Metaworld's reward functions, ``"v2"`` (the default) or ``"v1"``; also in
         :attr:`reward_function_version`, the ``info`` of every reset, and (through ``gym.make``) ``env.spec.kwargs``.
-    :raises ValueError: for an unknown ``reward_function_version``, ``render_mode`` or a bad ``benchmark_seed``.
+    :raises ValueError: for an unknown ``reward_function_version``, ``render_mode``, a bad ``benchmark_seed`` or
+        ``shadow_size``.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 80}  # noqa: RUF012
@@ -91,12 +96,15 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         width: int = 480,
         height: int = 480,
         camera_name: str | None = None,
+        shadow_size: int | None = None,
         fast: bool = True,
         reward_function_version: str = "v2",
     ) -> None:
         self.families = resolve_families(families)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        check_int("shadow_size", shadow_size, none="the model's shadow map")
+        self.shadow_size = None if shadow_size is None else int(shadow_size)
         if isinstance(benchmark_seed, bool) or not isinstance(benchmark_seed, (int, np.integer)) or benchmark_seed < 0:
             raise ValueError(f"benchmark_seed must be a non-negative integer, got {benchmark_seed!r}")
         self.benchmark_seed = int(benchmark_seed)
@@ -246,4 +254,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             rendering.close_at_exit(self)  # EGL prints errors for renderers freed after exit
         env_cls = fast_env_class(family) if self.fast else stock_env_class(family)
         version = self.reward_function_version
-        return env_cls(render_mode=self.render_mode, reward_function_version=version, **self._render_kwargs)
+        env = env_cls(render_mode=self.render_mode, reward_function_version=version, **self._render_kwargs)
+        if self.shadow_size is not None:  # read when the renderer's GL context is made, at the first render
+            env.model.vis.quality.shadowsize = self.shadow_size
+        return env

@@ -1,33 +1,14 @@
-"""Argument checks shared by the algorithm, the samplers, the evaluation and the experiment: one definition each."""
+"""Argument checks shared by the algorithm, the samplers, the evaluation and the experiment: one definition each
+(:func:`check_int` is ml10_gym's, which checks its env arguments with it too)."""
 
 from __future__ import annotations
 
 import warnings
 from typing import Any
 
-import numpy as np
+from ml10_gym.validation import check_int
 
-
-def check_int(name: str, value: Any, minimum: int = 1, none: str | None = None) -> None:
-    """Raise ValueError unless ``value`` is an integer (not a bool) of at least ``minimum``, naming ``name``.
-
-    :param none: if given, ``None`` is allowed too, and this says what it means.
-
-    >>> check_int("n_workers", 2)
-    >>> check_int("n_workers", True)
-    Traceback (most recent call last):
-    ...
-    ValueError: n_workers must be an integer >= 1, got True
-    >>> check_int("n_workers", 0, none="all usable cores")
-    Traceback (most recent call last):
-    ...
-    ValueError: n_workers must be None (all usable cores) or an integer >= 1, got 0
-    """
-    if none is not None and value is None:
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        allowed = f"None ({none}) or an integer" if none is not None else "an integer"
-        raise ValueError(f"{name} must be {allowed} >= {minimum}, got {value!r}")
+__all__ = ["check_int", "renamed_keyword"]
 
 
 def renamed_keyword(old: str, value: Any, new: str, current: Any) -> Any:

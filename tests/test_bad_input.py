@@ -50,6 +50,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         ValueError,
         "finite",
     ),
+    "shadow-size": (
+        lambda tmp: gym.make("ML10-door-close-v0", shadow_size=0),
+        ValueError,
+        r"shadow_size must be None \(the model's shadow map\) or an integer >= 1, got 0",
+    ),
     "step-before-reset": (lambda tmp: stepped_without_reset(), ResetNeeded, "reset"),
     "reward-function-version": (
         lambda tmp: gym.make("ML10-reach-v0", reward_function_version="v3"),

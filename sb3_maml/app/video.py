@@ -97,6 +97,11 @@ def _encoders() -> tuple[Any, Any]:
     return ImageSequenceClip, Image
 
 
+SHADOW_SIZE = 1024
+"""The side of MuJoCo's shadow map in the videos' frames, in pixels (the models' own: 4096). Frames of 224 pixels
+show no difference, and without a GPU a frame renders about 1.7 times as fast (``ML10MetaEnv(shadow_size=...)``)."""
+
+
 def render_episode(
     policy: BasePolicy,
     family: str,
@@ -108,6 +113,7 @@ def render_episode(
     size: int = 224,
     camera_name: str | None = None,
     deterministic: bool = False,
+    shadow_size: int | None = SHADOW_SIZE,
 ) -> Episode:
     """Run ``policy`` for one episode of ``task`` in a fresh env of its own, rendering every step.
 
@@ -120,6 +126,7 @@ def render_episode(
     :param size: width and height of the rendered frames in pixels.
     :param camera_name: a Metaworld camera, or None for its default view (the ``corner`` cameras render upside down).
     :param deterministic: act with the distribution's mode instead of sampling (evaluation samples).
+    :param shadow_size: the side of MuJoCo's shadow map in pixels (:data:`SHADOW_SIZE`; None: the model's own).
     """
     ensure_gl_backend()
     env = gym.make(
@@ -129,6 +136,7 @@ def render_episode(
         width=size,
         height=size,
         camera_name=camera_name,
+        shadow_size=shadow_size,
     )
     try:
         env.unwrapped.set_task(task)  # type: ignore[attr-defined]

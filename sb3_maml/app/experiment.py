@@ -249,7 +249,7 @@ def train(
     # float reductions, hence results, the same on every machine and across a resume.
     th.set_num_threads(1)
     if resume:
-        check_extension(out, config)
+        check_extension(out, config)  # before any set-up
     env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
     history_path = out / "eval_history.json"
     if resume:

@@ -171,7 +171,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 config, seed = experiment.load_run(args.resume)
                 if args.iterations is not None:
                     config = dataclasses.replace(config, iterations=args.iterations)
-                experiment.check_extension(args.resume, config)  # fail now, not after set-up
                 out = args.resume
             else:
                 config, seed, out = run_config(args), args.seed, args.out

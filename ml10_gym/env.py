@@ -20,7 +20,7 @@ from ml10_gym.tasks import (
     sample_tasks,
     task_from_metaworld,
 )
-from ml10_gym.validation import check_int
+from ml10_gym.validation import all_finite, check_int
 
 ObsType = npt.NDArray[np.float64]
 ActType = npt.NDArray[np.float32]
@@ -133,7 +133,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         self._active: Any = None  # the Metaworld env of the current episode
 
     def __getstate__(self) -> dict[str, Any]:
-        excluded = {"_pool", "_loan", "_leave", "_active", "_last_obs", "_episode_task"}
+        excluded = {"_pool", "_loan", "_leave", "_active", "_last_obs", "_warnings", "_episode_task"}
         return {k: v for k, v in self.__dict__.items() if k not in excluded}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -190,6 +190,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
             loan.task = task
         obs, _ = env.reset()
         self._last_obs = obs
+        self._warnings = env.data.warning.number  # MuJoCo's warning counters: a view, looked up once per episode
         self._active, self._episode_task, self._episode_over = env, task, False
         return obs, {"task_name": task.family, "reward_function_version": self.reward_function_version}
 
@@ -203,13 +204,13 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         action = np.asarray(action)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
-        if not np.isfinite(action).all():
+        if not all_finite(action):
             raise ValueError(f"action must be finite, got {action}")
-        warnings = self._active.data.warning.number  # MuJoCo's warning counters (a view)
+        warnings = self._warnings
         warnings_before = int(warnings.sum())
         obs, reward, terminated, truncated, info = self._active.step(action)
         info = dict(info)
-        if int(warnings.sum()) > warnings_before or not np.isfinite(obs).all():
+        if int(warnings.sum()) > warnings_before or not all_finite(obs):
             # The simulation went unstable: as Metaworld's own guard intends, keep the last stable observation
             # with no reward, and end the episode (the state cannot be trusted).
             obs, reward, truncated = self._last_obs, 0.0, True

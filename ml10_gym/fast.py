@@ -59,7 +59,7 @@ def quat_from_matrix(xmat: npt.ArrayLike) -> npt.NDArray[np.float64]:
 
     :param xmat: a rotation matrix, (3, 3) or flat (9,), as MuJoCo's ``xmat``.
     """
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = (float(v) for v in np.asarray(xmat, dtype=np.float64).reshape(9))
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.asarray(xmat, dtype=np.float64).reshape(9).tolist()
     gram = (
         m00 * m00 + m01 * m01 + m02 * m02 - 1.0,
         m10 * m10 + m11 * m11 + m12 * m12 - 1.0,
@@ -196,9 +196,10 @@ class FastSawyerMixin:
             return super().step(action)  # type: ignore[misc]  # the stock errors
         data = self.data
         # set_xyz_action
-        pos_delta = np.clip(action[:3], -1, 1) * self.action_scale
+        # np.clip(x, lo, hi) is np.minimum(np.maximum(x, lo), hi), NaNs included, at a third of the cost
+        pos_delta = np.minimum(np.maximum(action[:3], -1), 1) * self.action_scale
         new_mocap_pos = data.mocap_pos + pos_delta[None]
-        new_mocap_pos[0, :] = np.clip(new_mocap_pos[0, :], self.mocap_low, self.mocap_high)
+        new_mocap_pos[0, :] = np.minimum(np.maximum(new_mocap_pos[0, :], self.mocap_low), self.mocap_high)
         data.mocap_pos[:] = new_mocap_pos
         data.mocap_quat[:] = _MOCAP_QUAT
         # do_simulation([a, -a], frame_skip), without gymnasium's shape check (the shape is fixed here)
@@ -211,7 +212,8 @@ class FastSawyerMixin:
             self._set_pos_site(*site)
         mujoco_module().mj_forward(self.model, data)
         space = self.sawyer_observation_space
-        obs = np.clip(self._get_obs(), a_max=space.high, a_min=space.low, dtype=np.float64)
+        obs = np.maximum(self._get_obs(), space.low, dtype=np.float64)
+        np.minimum(obs, space.high, out=obs)
         self._last_stable_obs = obs
         reward, info = self.evaluate_state(obs, action)  # type: ignore[attr-defined]
         return obs.copy(), reward, False, self.curr_path_length == self.max_path_length, info
@@ -271,8 +273,8 @@ class FastSawyerMixin:
     def _get_quat_objects(self) -> npt.NDArray[Any]:
         if self._quaternion_source is None:
             return super()._get_quat_objects()  # type: ignore[misc]
-        kind, name = self._quaternion_source
-        return quat_from_matrix(getattr(self.data, kind)(name).xmat)
+        kind, name = self._quaternion_source  # data.geom(name).xmat is row id of data.geom_xmat
+        return quat_from_matrix(getattr(self.data, f"{kind}_xmat")[self._element_id(kind, name)])
 
     def _get_curr_obs_combined_no_goal(self) -> npt.NDArray[np.float64]:
         xpos = self.data.xpos

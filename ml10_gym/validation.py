@@ -3,6 +3,7 @@ each."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -28,3 +29,18 @@ def check_int(name: str, value: Any, minimum: int = 1, none: str | None = None) 
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         allowed = f"None ({none}) or an integer" if none is not None else "an integer"
         raise ValueError(f"{name} must be {allowed} >= {minimum}, got {value!r}")
+
+
+def all_finite(values: np.ndarray) -> bool:
+    """``np.isfinite(values).all()``, about 4x faster for the short float vectors of a step (actions,
+    observations): a sum of squares is finite only if every element is, and when it is not (a NaN, an infinity,
+    or an overflow of large finite values) the elements are checked one by one.
+
+    >>> all_finite(np.array([0.5, -1.0], dtype=np.float32))
+    True
+    >>> all_finite(np.array([1e200, 1e200])), all_finite(np.array([0.0, np.nan]))
+    (True, False)
+    """
+    if values.ndim == 1 and values.dtype.kind == "f" and math.isfinite(values.dot(values)):
+        return True
+    return bool(np.isfinite(values).all())

@@ -96,6 +96,31 @@ def test_an_unstable_ml10_step_returns_the_last_stable_observation(monkeypatch: 
     assert reward == 0.0 and truncated and info["sim_unstable"] == 1.0 and "is_success" in info
 
 
+def test_a_mujoco_warning_in_a_step_of_the_envs_second_family_ends_the_episode_as_unstable(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The warning counters are read from the Metaworld env of the current episode, not the first one it had."""
+    env = gym.make("ML10-train-v0")
+    tasks = env.unwrapped.sample_tasks(20)
+    first, second = tasks[0], next(t for t in tasks if t.family != tasks[0].family)
+    env.reset(seed=0, options={"task": first})
+    env.step(np.zeros(4, dtype=np.float32))
+    last, _ = env.reset(seed=0, options={"task": second})
+    inner = env.unwrapped._active
+    original = type(inner).step
+
+    def warns(self: Any, action: Any) -> Any:
+        out = original(self, action)
+        self.data.warning.number[0] += 1  # as MuJoCo counts a bad contact or an unstable integration
+        return out
+
+    monkeypatch.setattr(type(inner), "step", warns)
+    obs, reward, _, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+    np.testing.assert_array_equal(obs, last)
+    assert reward == 0.0 and truncated and info["sim_unstable"] == 1.0
+    env.close()
+
+
 def test_a_task_whose_recomputed_adaptation_is_not_finite_is_left_out_of_the_outer_step() -> None:
     """One task's non-finite inner step no longer skips the whole outer step: the step equals one on the others."""
     model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, baseline="linear", **TINY)

@@ -104,6 +104,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     ),
     "study-mixed-runs": (lambda tmp: main(["study", "--aggregate", *_two_runs(tmp)]), 2, "differ in iterations"),
     "study-nothing-finished": (lambda tmp: main(["study", "--aggregate", str(tmp)]), 2, "neither a run directory"),
+    "compare-input": (
+        lambda tmp: main(["compare", str(tmp), str(tmp), "--out", str(tmp / "c")]),
+        2,
+        "no study.json in",
+    ),
     "recorded-config-field": (
         lambda tmp: ExperimentConfig.from_record({"iterations": 2, "warp_speed": 9}),
         ValueError,

@@ -161,7 +161,9 @@ def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: py
 
 
 @pytest.mark.subprocess
-@pytest.mark.parametrize("command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"]])
+@pytest.mark.parametrize(
+    "command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"], ["compare"]]
+)
 def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
     argv = [sys.executable, "-m", "sb3_maml.app.cli", *command, "--help"]
     out = subprocess.run(argv, capture_output=True, text=True, env=new_user_environment(tmp_path / "home"))

@@ -23,6 +23,7 @@ from sb3_maml.app.reporting.statistics import (
     seed_resamples,
     summarise_steps,
     t_interval,
+    welch_interval,
 )
 
 
@@ -151,3 +152,21 @@ def test_iqm_trims_a_quarter_from_each_end_as_scipy_does_when_given_eight_scores
     many = np.random.default_rng(0).random((3, 7, 4))
     by_scipy = [stats.trim_mean(many[..., k].ravel(), 0.25) for k in range(4)]
     assert iqm(many, axis=(0, 1)) == pytest.approx(by_scipy)
+
+
+def test_the_difference_of_two_studies_has_the_welch_interval_scipy_gives_for_independent_samples() -> None:
+    tuned = np.array([[20.0, 31.0], [26.0, 35.0], [17.0, 24.0]])  # 3 seeds x (k=0, k=1)
+    control = np.array([[12.0, 14.0], [16.0, 21.0]])  # 2 seeds
+    diff, low, high = welch_interval(tuned, control)
+    for k in range(2):
+        expected = stats.ttest_ind(tuned[:, k], control[:, k], equal_var=False).confidence_interval(0.95)
+        assert diff[k] == pytest.approx(tuned[:, k].mean() - control[:, k].mean())
+        assert (low[k], high[k]) == (pytest.approx(expected.low), pytest.approx(expected.high))
+
+
+def test_a_difference_from_a_one_seed_study_has_no_interval_and_constant_groups_a_zero_width_one() -> None:
+    assert welch_interval([[3.0], [5.0]], [[1.0]])[1:] == (None, None)
+    diff, low, high = welch_interval([[3.0], [3.0]], [[1.0], [1.0]])
+    assert (float(diff[0]), float(low[0]), float(high[0])) == (2.0, 2.0, 2.0)
+    with pytest.raises(ValueError, match="same quantities per seed"):
+        welch_interval([[1.0, 2.0], [3.0, 4.0]], [[1.0], [2.0]])

@@ -8,6 +8,7 @@ ml10-maml plot runs/a
 ml10-maml study --seeds 0 1 2 --out runs/study  # reproduce per seed, then IQM/mean with 95% intervals
 ml10-maml study --aggregate runs/study          # aggregate again (also of runs made elsewhere)
 ml10-maml video runs/a/model.zip --family door-close --out runs/a/videos
+ml10-maml compare runs/study runs/control --reference multitask --out runs/compared  # studies side by side
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ml10_gym import MAX_EPISODE_STEPS
+from sb3_maml.app.cli.compare import add_compare_command, run_compare
 from sb3_maml.app.cli.options import (
     EPISODE_STEPS,
     POSITIVE_INT,
@@ -112,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("run_dir", type=Path, help="a directory written by train, reproduce or evaluate")
     add_study_command(commands)
+    add_compare_command(commands)
     add_video_command(commands)
     return parser
 
@@ -156,6 +159,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_study(args)
         elif args.command == "video":
             run_video(args)
+        elif args.command == "compare":
+            run_compare(args)
         else:
             from sb3_maml.app import experiment
 

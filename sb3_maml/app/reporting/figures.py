@@ -29,7 +29,11 @@ class Band(NamedTuple):
     high: np.ndarray | None
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend (files, no display).
+
+    :raises ImportError: saying which extra to install, if matplotlib is missing.
+    """
     try:
         import matplotlib
 
@@ -58,7 +62,7 @@ def adaptation_gap(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     normalised advantages that loss is about 0 by construction (:func:`policy_loss` still draws it);
     the gap in return and success on the same tasks is what adaptation is meant to deliver.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
     x_pre, pre = _column(rows, "meta/pre_adapt_return")
     x_post, post = _column(rows, "meta/post_adapt_return")
@@ -87,9 +91,9 @@ def adaptation_gap(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
         ax.set_ylabel(label)
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.xaxis.set_major_locator(_integer_ticks())
+        ax.xaxis.set_major_locator(integer_ticks())
     axes[-1].set_xlabel("meta-training iteration")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def policy_loss(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
@@ -98,7 +102,7 @@ def policy_loss(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
     With per-task normalised advantages it is noise around 0 by construction; :func:`adaptation_gap` is
     figure 1 now, and this one is kept for comparison with the paper.
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     for key, label, colour in (
         ("meta/pre_adapt_loss", "before adaptation", "#d62728"),
@@ -107,18 +111,18 @@ def policy_loss(rows: Sequence[Mapping[str, str]], path: Path) -> Path:
         x, y = _column(rows, key)
         ax.plot(x, y, color=colour, label=label, linewidth=1.5)
     ax.axhline(0.0, color="black", linewidth=0.6)
-    ax.xaxis.set_major_locator(_integer_ticks())
+    ax.xaxis.set_major_locator(integer_ticks())
     ax.set_xlabel("meta-training iteration")
     ax.set_ylabel("policy loss  -mean(log pi(a|s) * A)")
     ax.set_title("Policy loss before and after adaptation (about 0 by construction)")
     ax.legend()
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def adaptation_steps(maml: AdaptationResult, baseline: AdaptationResult | None, path: Path) -> Path:
     """Figure 2: average return after 0..K gradient steps, one panel per held-out family."""
-    plt = _pyplot()
+    plt = pyplot()
     families = sorted(maml.by_family())
     cols = min(3, len(families))
     rows = int(np.ceil(len(families) / cols))
@@ -144,12 +148,12 @@ def adaptation_steps(maml: AdaptationResult, baseline: AdaptationResult | None, 
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
     fig.suptitle(f"Held-out families: return after 0-{maml.num_inner_steps} adaptation steps (mean, s.e.m. over tasks)")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def train_test_success(rows: Sequence[Mapping[str, str]], history: Sequence[Mapping[str, Any]], path: Path) -> Path:
     """Figure 3: success after adaptation on training tasks (from training) and held-out tasks (evaluations)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     x, y = _column(rows, "meta/post_adapt_success")
     # Row k of progress.csv was collected after k - 1 outer steps; evaluations record the steps taken.
@@ -163,17 +167,17 @@ def train_test_success(rows: Sequence[Mapping[str, str]], history: Sequence[Mapp
     ax.set_ylabel("success rate after adaptation (%)")
     ax.set_title("Success on training and held-out tasks during meta-training")
     ax.set_ylim(0, max(5.0, 1.1 * max([*(100 * y).tolist(), *hy], default=0.0)))
-    ax.xaxis.set_major_locator(_integer_ticks())
+    ax.xaxis.set_major_locator(integer_ticks())
     ax.legend()
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def family_success(
     ours: Mapping[str, float], paper: Mapping[str, float], families: Sequence[str], title: str, path: Path
 ) -> Path:
     """Figures 4 and 5: final success per family (percent), ours beside the paper's where it gives one."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(families)), 4))
     x = np.arange(len(families))
     width = 0.38
@@ -200,7 +204,7 @@ def family_success(
     ax.set_title(title)
     ax.legend()
     ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _draw_band(ax: Any, x: np.ndarray, band: Band, colour: str, label: str, linestyle: str = "-") -> None:
@@ -218,7 +222,7 @@ def study_learning_curves(
         dashed (before adaptation), the others solid.
     :param band_label: what the bands are, for the title (e.g. "95% t-interval over the 3 seeds' means").
     """
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
     for ax, (title, curves) in zip(axes.flat, panels.items(), strict=True):
         for i, (label, (x, band)) in enumerate(curves.items()):
@@ -228,11 +232,11 @@ def study_learning_curves(
         ax.set_xlabel("outer steps taken (meta-training iterations)")
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(bottom=0)
-        ax.xaxis.set_major_locator(_integer_ticks())
+        ax.xaxis.set_major_locator(integer_ticks())
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
     fig.suptitle(f"Success during meta-training: mean over {runs} seed(s); band: {band_label}")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def study_family_success(
@@ -246,7 +250,7 @@ def study_family_success(
     :param panels: panel title -> (families, series label -> band over the families, the paper's values).
     :param bar_label: what the error bars are, for the title (e.g. "range over 3 seeds").
     """
-    plt = _pyplot()
+    plt = pyplot()
     widest = max(len(families) for families, _, _ in panels.values())
     fig, axes = plt.subplots(len(panels), 1, figsize=(max(7.0, 1.2 * widest), 4 * len(panels)), squeeze=False)
     colours = (PRE_COLOUR, POST_COLOUR, BASELINE_COLOUR, OURS_COLOUR)
@@ -275,17 +279,19 @@ def study_family_success(
         ax.legend(fontsize=7)
         ax.grid(axis="y", alpha=0.3)
     fig.suptitle(f"Final success per family: mean over {runs} seed(s); error bars: {bar_label}")
-    return _save(fig, path)
+    return save(fig, path)
 
 
-def _integer_ticks() -> Any:
+def integer_ticks() -> Any:
+    """A tick locator for axes of whole numbers (iterations, steps)."""
     from matplotlib.ticker import MaxNLocator
 
     return MaxNLocator(integer=True)
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save(fig: Any, path: Path) -> Path:
+    """Write ``fig`` to ``path`` (PNG, 120 dpi), close it, and return ``path``."""
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path

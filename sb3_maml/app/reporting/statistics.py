@@ -96,6 +96,37 @@ def t_interval(values: np.ndarray, confidence: float = CONFIDENCE) -> Interval:
     return mean, mean - half, mean + half
 
 
+def welch_interval(a: np.ndarray, b: np.ndarray, confidence: float = CONFIDENCE) -> Interval:
+    """The difference of two groups' means over seeds, ``mean(a) - mean(b)`` along axis 0, and its Welch interval.
+
+    For two studies, i.e. independently trained models (a seed of each is one model): Student's t with the
+    Welch-Satterthwaite degrees of freedom, ``diff -/+ t(df) * sqrt(var_a / n_a + var_b / n_b)``, unequal variances
+    allowed.
+
+    :param a: (seeds of a, ...): one value per seed.
+    :param b: (seeds of b, ...): the same quantities, one per seed of the other group.
+    :returns: the differences and the bounds (``None`` unless both groups have 2 seeds or more).
+
+    >>> diff, low, high = welch_interval([0.0, 1.0, 4.0], [1.0, 3.0])
+    >>> [round(float(x), 3) for x in (diff, low, high)]
+    [-0.333, -5.382, 4.716]
+    """
+    from scipy import stats
+
+    a, b = _seeds_first(a), _seeds_first(b)
+    if a.shape[1:] != b.shape[1:]:
+        raise ValueError(f"the groups must hold the same quantities per seed, got {a.shape[1:]} and {b.shape[1:]}")
+    diff = a.mean(axis=0) - b.mean(axis=0)
+    if min(a.shape[0], b.shape[0]) < 2:
+        return diff, None, None
+    va, vb = a.var(axis=0, ddof=1) / a.shape[0], b.var(axis=0, ddof=1) / b.shape[0]
+    se2 = va + vb
+    with np.errstate(invalid="ignore", divide="ignore"):  # both groups constant: no spread, a zero-width interval
+        df = np.where(se2 > 0, se2**2 / (va**2 / (a.shape[0] - 1) + vb**2 / (b.shape[0] - 1)), 1.0)
+    half = stats.t.ppf(0.5 + confidence / 2, df) * np.sqrt(se2)
+    return diff, diff - half, diff + half
+
+
 def seed_range(values: np.ndarray) -> Interval:
     """The mean over seeds (axis 0) and the lowest and highest seed: a description, not an inference.
 

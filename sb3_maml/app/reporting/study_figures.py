@@ -122,7 +122,7 @@ def _gap_panel(ax: Any, curves: dict[str, Any], seeds: Sequence[Any], title: str
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("outer steps taken (meta-training iterations)")
     ax.set_ylabel("success after - before (points)")
-    ax.xaxis.set_major_locator(figures._integer_ticks())
+    ax.xaxis.set_major_locator(figures.integer_ticks())
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2, loc="best", framealpha=0.8)
 
@@ -142,7 +142,7 @@ def adaptation_figure(study: dict[str, Any], path: Path) -> Path:
     """Does adaptation help? Per family, each seed's success before and after the reported steps (paired);
     the training-task and held-out gap (after minus before) over meta-training with each seed's curve and
     the mean's band; and, where recorded, each seed's action std and mean-action success before and after."""
-    plt = figures._pyplot()
+    plt = figures.pyplot()
     seeds = [run["seed"] for run in study["runs"]]
     splits = [(split, study["splits"][split]["maml"]) for split in SPLITS if "maml" in study["splits"].get(split, {})]
     explored = _exploration_rows(study)

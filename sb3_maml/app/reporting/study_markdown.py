@@ -12,7 +12,8 @@ WHO = {"maml": "MAML-TRPO", "baseline": "untrained baseline"}
 NOT_RECORDED = "not recorded"
 
 
-def _cell(estimate: dict[str, float | None], signed: bool = False, digits: int = 1) -> str:
+def cell(estimate: dict[str, float | None], signed: bool = False, digits: int = 1) -> str:
+    """An estimate as a table cell: ``12.3 [4.5, 20.1]``, or the value alone without an interval."""
     value = f"{estimate['value']:+.{digits}f}" if signed else f"{estimate['value']:.{digits}f}"
     if estimate["low"] is None or estimate["high"] is None:
         return value
@@ -80,9 +81,9 @@ def study_markdown(study: dict[str, Any]) -> str:
             for k in summary["steps"]:
                 reference = paper["final_success_percent"][split] if who == "maml" and k == 1 else None
                 lines.append(
-                    f"| {split} | {WHO[who]} | {k} | {_cell(s['mean'][k])} | {_cell(g['mean'][k], True)} | "
-                    f"{_per_seed(s['per_seed'], g['per_seed'], k)} | {_cell(s['iqm'][k])} | "
-                    f"{_cell(g['iqm'][k], True)} | {'-' if reference is None else reference} |"
+                    f"| {split} | {WHO[who]} | {k} | {cell(s['mean'][k])} | {cell(g['mean'][k], True)} | "
+                    f"{_per_seed(s['per_seed'], g['per_seed'], k)} | {cell(s['iqm'][k])} | "
+                    f"{cell(g['iqm'][k], True)} | {'-' if reference is None else reference} |"
                 )
     lines += family_tables(study)
     lines += ["", "## Return after k adaptation steps (mean over seeds x families) and gain", ""]
@@ -91,7 +92,7 @@ def study_markdown(study: dict[str, Any]) -> str:
         for who, summary in by_who.items():
             for k in summary["steps"]:
                 r, g = summary["return"]["mean"][k], summary["return_gain"]["mean"][k]
-                lines.append(f"| {split} | {WHO[who]} | {k} | {_cell(r)} | {_cell(g, True)} |")
+                lines.append(f"| {split} | {WHO[who]} | {k} | {cell(r)} | {cell(g, True)} |")
     lines += ["", *exploration_table(study)]
     lines += ["", "## Reading the numbers", ""]
     lines += _plain_findings(study)
@@ -130,10 +131,10 @@ def family_tables(study: dict[str, Any]) -> list[str]:
             for f, family in enumerate(summary["families"]):
                 s = summary["success_percent"]["families"][f]
                 g = summary["success_gain_points"]["families"][f]
-                cells = [f"{_cell(s[k])} | {_cell(g[k], True)}" for k in steps[1:]]
+                cells = [f"{cell(s[k])} | {cell(g[k], True)}" for k in steps[1:]]
                 value = reference.get(family)
                 lines.append(
-                    f"| {family} | {_cell(s[0])} | " + " | ".join(cells) + f" | {'-' if value is None else value} |"
+                    f"| {family} | {cell(s[0])} | " + " | ".join(cells) + f" | {'-' if value is None else value} |"
                 )
     return lines
 
@@ -158,17 +159,17 @@ def exploration_table(study: dict[str, Any]) -> list[str]:
             mean_action, std = summary.get("mean_action_success_percent"), summary.get("action_std")
             recorded |= mean_action is not None or std is not None
             for k in summary["steps"]:
-                cells = [_cell(summary["success_percent"]["mean"][k])]
+                cells = [cell(summary["success_percent"]["mean"][k])]
                 if mean_action is None:
                     cells += [NOT_RECORDED, NOT_RECORDED]
                 else:
                     gain = summary["mean_action_success_gain_points"]["mean"][k]
-                    cells += [_cell(mean_action["mean"][k]), _cell(gain, True)]
+                    cells += [cell(mean_action["mean"][k]), cell(gain, True)]
                 if std is None:
                     cells += [NOT_RECORDED, NOT_RECORDED]
                 else:
                     change = summary["action_std_change"]["mean"][k]
-                    cells += [_cell(std["mean"][k], digits=3), _cell(change, True, digits=3)]
+                    cells += [cell(std["mean"][k], digits=3), cell(change, True, digits=3)]
                 lines.append(f"| {split} | {WHO[who]} | {k} | " + " | ".join(cells) + " |")
     if not recorded:
         return [
@@ -189,8 +190,8 @@ def _plain_findings(study: dict[str, Any]) -> list[str]:
         gain = maml["success_gain_points"]["mean"][k]
         per_seed = ", ".join(f"{row[k]:+.1f}" for row in maml["success_gain_points"]["per_seed"])
         lines.append(
-            f"- {SPLITS[split].capitalize()}: mean success {_cell(before)}% before adaptation and {_cell(after)}% "
-            f"after {k} step(s), a gain of {_cell(gain, True)} points (seeds: {per_seed})"
+            f"- {SPLITS[split].capitalize()}: mean success {cell(before)}% before adaptation and {cell(after)}% "
+            f"after {k} step(s), a gain of {cell(gain, True)} points (seeds: {per_seed})"
             + (
                 "; the interval includes 0, so these seeds do not show that adaptation helps."
                 if gain["low"] is not None and gain["high"] is not None and gain["low"] <= 0 <= gain["high"]

@@ -82,12 +82,21 @@ def training_options(parser: argparse.ArgumentParser) -> None:
         help=f"inner steps in training (paper: {paper.num_inner_steps}); 0 trains the multi-task control (TRPO on "
         "the tasks' data without an inner step), evaluated after one inner step of --inner-lr like MAML",
     )
-    group.add_argument(
+    step_sizes = group.add_mutually_exclusive_group()
+    step_sizes.add_argument(
         "--learn-inner-lr",
         action="store_true",
         default=None,
         help="meta-learn one inner step size per adapted parameter tensor and inner step, starting at --inner-lr "
         "(Meta-SGD / MAML++'s per-layer per-step rates; paper: one fixed size)",
+    )
+    step_sizes.add_argument(
+        "--fixed-inner-lr",
+        dest="learn_inner_lr",
+        action="store_const",
+        const=False,
+        default=None,
+        help="one fixed inner step size, --inner-lr (the paper's), also over a preset that learns them",
     )
     group.add_argument(
         "--no-adapt-log-std",

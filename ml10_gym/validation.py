@@ -32,15 +32,16 @@ def check_int(name: str, value: Any, minimum: int = 1, none: str | None = None) 
 
 
 def all_finite(values: np.ndarray) -> bool:
-    """``np.isfinite(values).all()``, about 4x faster for the short float vectors of a step (actions,
-    observations): a sum of squares is finite only if every element is, and when it is not (a NaN, an infinity,
-    or an overflow of large finite values) the elements are checked one by one.
+    """``np.isfinite(values).all()``, about twice as fast for the short float vectors of a step (actions,
+    observations): the elements' sum, in Python floats (which neither warn nor raise on overflow), is finite only
+    if every element is; when it is not (a NaN, an infinity, or finite values whose sum overflows) the elements are
+    checked one by one.
 
     >>> all_finite(np.array([0.5, -1.0], dtype=np.float32))
     True
-    >>> all_finite(np.array([1e200, 1e200])), all_finite(np.array([0.0, np.nan]))
+    >>> all_finite(np.array([1e308, 1e308])), all_finite(np.array([0.0, np.nan]))
     (True, False)
     """
-    if values.ndim == 1 and values.dtype.kind == "f" and math.isfinite(values.dot(values)):
+    if values.ndim == 1 and values.dtype.kind == "f" and math.isfinite(sum(values.tolist())):
         return True
     return bool(np.isfinite(values).all())

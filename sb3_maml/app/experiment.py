@@ -47,9 +47,11 @@ logger = logging.getLogger(__name__)
 PRESETS: dict[str, dict[str, Any]] = {
     # Exactly the paper's configuration (the default): nothing changes.
     "paper": {},
-    # What won the baseline comparison of issue 13 at 40 paper iterations, 2 seeds
-    # (docs/runs/2026-12-14-baseline-comparison-40-iterations/results.md).
-    "tuned": {"baseline": "linear"},
+    # The linear baseline won the baseline comparison of issue 13 at 40 paper iterations, 2 seeds
+    # (docs/runs/2026-12-14-baseline-comparison-40-iterations/results.md). Over it, two meta-trained inner steps with
+    # learned per-step sizes had the larger training-task gain at 120 iterations, by the rule written down before
+    # (docs/runs/2026-12-17-tuned-study/README.md; the arms in docs/runs/2026-12-17-levers-40-iterations/results.md).
+    "tuned": {"baseline": "linear", "num_inner_steps": 2, "learn_inner_lr": True},
 }
 # The multi-task control of the tuned preset (issue 21): the same policy, baseline and outer TRPO step on the tasks'
 # data, without an inner step; evaluated after the same inner steps as MAML. It follows the tuned preset.

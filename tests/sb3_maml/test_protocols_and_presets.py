@@ -103,6 +103,13 @@ def test_tuned_preset_goes_over_the_smoke_budget_when_both_are_given() -> None:
     assert all(getattr(config, k) == v for k, v in PRESETS["tuned"].items())
 
 
+def test_fixed_inner_lr_keeps_one_step_size_over_the_tuned_preset_that_learns_them() -> None:
+    tuned = parsed("train", "--out", "x", "--preset", "tuned")
+    assert tuned.learn_inner_lr is True
+    fixed = parsed("train", "--out", "x", "--preset", "tuned", "--fixed-inner-lr")
+    assert fixed.learn_inner_lr is False and dataclasses.replace(fixed, learn_inner_lr=True) == tuned
+
+
 def test_preset_is_recorded_in_config_json_when_a_run_starts(tmp_path: Path) -> None:
     from sb3_maml.app.experiment import train
 

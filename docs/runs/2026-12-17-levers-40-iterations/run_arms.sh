@@ -9,6 +9,10 @@ OUT=${OUT:-$HOME/ml10-runs/cmp40}
 mkdir -p $OUT
 HERE=$(cd "$(dirname "$0")" && pwd)
 CLI=sb3_maml.cli; [ -d $CODE/sb3_maml/app ] && CLI=sb3_maml.app.cli  # where the CLI lives in that export
+# The arms were defined over the tuned preset of their day, the paper's configuration with baseline=linear. Since the
+# tuned preset learns its step sizes (2026-12-18), the fixed-size arms say so (the CLI's --fixed-inner-lr, from 3bdf838)
+# and give the one inner step: their configurations stay those of the arms already published.
+LINEAR="--fixed-inner-lr --num-inner-steps 1"
 run() {  # name seed flags...
   local name=$1 seed=$2; shift 2
   local dir=$OUT/$name-seed$seed
@@ -38,11 +42,11 @@ ITERATIONS=120 run learned-lr-120-iterations 0 --learn-inner-lr
 ITERATIONS=120 run two-steps-learned-lr-120-iterations 0 --num-inner-steps 2 --learn-inner-lr
 # then the tuned study (../2026-12-17-tuned-study/run_study.sh) may go first: what follows completes the table
 for S in 0 1; do
-  run inner-lr-0.2 $S --inner-lr 0.2
-  run inner-lr-0.05 $S --inner-lr 0.05
+  run inner-lr-0.2 $S --inner-lr 0.2 $LINEAR
+  run inner-lr-0.05 $S --inner-lr 0.05 $LINEAR
 done
 # the Fisher subsample's learning runs (issue 22)
-run fisher-5 0 --fisher-subsample 5
-run fisher-5 1 --fisher-subsample 5
-# today's tuned preset to 120 iterations too, the reference of the two above
-ITERATIONS=120 run linear-120-iterations 0
+run fisher-5 0 --fisher-subsample 5 $LINEAR
+run fisher-5 1 --fisher-subsample 5 $LINEAR
+# the linear baseline alone (the tuned preset until 2026-12-18) to 120 iterations too, the reference of the two above
+ITERATIONS=120 run linear-120-iterations 0 $LINEAR

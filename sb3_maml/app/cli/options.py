@@ -57,8 +57,9 @@ def training_options(parser: argparse.ArgumentParser) -> None:
         "--preset",
         choices=sorted(PRESETS),
         help="named changes over --config: 'paper' (default) keeps the paper's configuration exactly; 'tuned' is "
-        f"what won the baseline comparison ({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); "
-        "options given as well override it",
+        f"what the comparisons of baselines and adaptation levers chose "
+        f"({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); 'multitask' is its multi-task control "
+        "(no inner step in training); options given as well override a preset",
     )
     group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
     group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")

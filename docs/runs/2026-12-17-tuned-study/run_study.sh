@@ -12,6 +12,17 @@ PY=${PY:-/work/main/.venv/bin/python}
 LEVERS=$(cd "$(dirname "$0")/../2026-12-17-levers-40-iterations" && pwd)  # the published lever runs
 OUT=${OUT:-$HOME/ml10-runs}
 CLI=sb3_maml.app.cli
+HERE=$(cd "$(dirname "$0")" && pwd)
+# Seed runs a previous session left unfinished (their newest checkpoint and logs, committed under partial/<study>/)
+# come back first, on a machine that does not have them: each then continues from its checkpoint.
+for part in $HERE/partial/study-*/seed-*; do
+  [ -d $part ] || continue
+  study=$(basename $(dirname $part))
+  [ -d $OUT/$study/$(basename $part) ] && continue
+  mkdir -p $OUT/$study && cp -r $part $OUT/$study/
+  [ -f $HERE/partial/$study/study_config.json ] && [ ! -f $OUT/$study/study_config.json ] && cp $HERE/partial/$study/study_config.json $OUT/$study/
+  echo "$(date -u +%T) restored $OUT/$study/$(basename $part) from partial/"
+done
 cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
 continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations
   local dest=$1/seed-$2 src=$3

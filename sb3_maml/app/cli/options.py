@@ -42,9 +42,13 @@ POSITIVE_FLOAT = number(float, 0.0, above_low=True)
 EPISODE_STEPS = number(int, 1, MAX_EPISODE_STEPS)
 
 
-def training_options(parser: argparse.ArgumentParser) -> None:
+def training_options(
+    parser: argparse.ArgumentParser, seed_help: str = "seed of training and evaluation (default 0)"
+) -> None:
     """``--config``, ``--preset``, ``--seed`` and options for the fields of :class:`ExperimentConfig`, whose defaults
-    are None so that :func:`given_overrides` sees only those given."""
+    are None so that :func:`given_overrides` sees only those given.
+
+    :param seed_help: the help of ``--seed`` (a study refuses it and says so there)."""
     paper = CONFIGS["paper"]
     group = parser.add_argument_group("training (defaults: the paper's configuration)")
     group.add_argument(
@@ -61,7 +65,7 @@ def training_options(parser: argparse.ArgumentParser) -> None:
         f"({', '.join(f'{k}={v}' for k, v in PRESETS['tuned'].items())}); 'multitask' is its multi-task control "
         "(no inner step in training); options given as well override a preset",
     )
-    group.add_argument("--seed", type=int, default=0, help="seed of training and evaluation (default 0)")
+    group.add_argument("--seed", type=int, default=0, help=seed_help)
     group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
     group.add_argument(
         "--meta-batch-size", type=POSITIVE_INT, help=f"tasks per iteration (paper: {paper.meta_batch_size})"

@@ -79,13 +79,10 @@ def add_study_command(commands: argparse._SubParsersAction) -> None:
     study.add_argument(
         "--bootstrap-seed", type=int, default=DEFAULT_SEED, help=f"seed of the bootstrap (default {DEFAULT_SEED})"
     )
-    training_options(study)
+    training_options(study, seed_help="not for a study (refused): give its seeds with --seeds")
     sampling_options(study)
     no_video_option(study)
     study.set_defaults(seed=None)  # a study takes --seeds; --seed is refused in run_study
-    for action in study._actions:
-        if action.dest == "seed":
-            action.help = "not for a study (refused): give its seeds with --seeds"
 
 
 def run_study(args: argparse.Namespace) -> None:

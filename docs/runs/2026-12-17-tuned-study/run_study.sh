@@ -13,15 +13,20 @@ LEVERS=$(cd "$(dirname "$0")/../2026-12-17-levers-40-iterations" && pwd)  # the 
 OUT=${OUT:-$HOME/ml10-runs}
 CLI=sb3_maml.app.cli
 HERE=$(cd "$(dirname "$0")" && pwd)
-# Seed runs a previous session left unfinished (their newest checkpoint and logs, committed under partial/<study>/)
-# come back first, on a machine that does not have them: each then continues from its checkpoint.
-for part in $HERE/partial/study-*/seed-*; do
+. $HERE/plan.sh
+# On a machine that does not have them, the seed runs of earlier sessions come back first: the finished ones from
+# their published copies beside this page (<study>-seed-<k>, kept as they are), the unfinished ones from their
+# newest checkpoint and logs, committed under partial/<study>/ at each stop (each then continues from it).
+for part in $HERE/tuned-seed-* $HERE/multitask-seed-* $HERE/partial/study-*/seed-*; do
   [ -d $part ] || continue
-  study=$(basename $(dirname $part))
-  [ -d $OUT/$study/$(basename $part) ] && continue
-  mkdir -p $OUT/$study && cp -r $part $OUT/$study/
+  case $part in
+    */partial/*) study=$(basename $(dirname $part)) seed=$(basename $part) ;;
+    *) name=$(basename $part) study=study-${name%-seed-*} seed=seed-${name##*-seed-} ;;
+  esac
+  [ -d $OUT/$study/$seed ] && continue
+  mkdir -p $OUT/$study && cp -r $part $OUT/$study/$seed
   [ -f $HERE/partial/$study/study_config.json ] && [ ! -f $OUT/$study/study_config.json ] && cp $HERE/partial/$study/study_config.json $OUT/$study/
-  echo "$(date -u +%T) restored $OUT/$study/$(basename $part) from partial/"
+  echo "$(date -u +%T) restored $OUT/$study/$seed from $part"
 done
 cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
 continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations
@@ -38,6 +43,7 @@ continued() {  # study-dir seed source-run: a copy of the source as the study's 
       cp $src/model.zip $dest/checkpoints/$(printf 'maml_%05d_iterations.zip' $n)
     fi
   fi
+  [ -f $dest/final_evaluation.json ] && return  # finished (here, or restored from its published copy)
   [ -f $dest/checkpoints/maml_00300_iterations.zip ] || cli train --resume $dest --iterations 300 >> $dest.log 2>&1
 }
 # The tuned preset: what the 120-iteration comparison chose (TUNED_FLAGS, and the two runs it continues).
@@ -46,7 +52,7 @@ TUNED_SEED0=${TUNED_SEED0:?the chosen arm's 120-iteration run}
 TUNED_SEED1=${TUNED_SEED1:?the chosen arm's 40-iteration seed-1 run}
 continued $OUT/study-tuned 0 $TUNED_SEED0
 continued $OUT/study-tuned 1 $TUNED_SEED1
-cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds 0 1 2 >> $OUT/study-tuned.log 2>&1
+cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds $TUNED_SEEDS >> $OUT/study-tuned.log 2>&1
 continued $OUT/study-multitask 0 $LEVERS/multitask-seed0
 continued $OUT/study-multitask 1 $LEVERS/multitask-seed1
-cli study --out $OUT/study-multitask --preset multitask --seeds 0 1 >> $OUT/study-multitask.log 2>&1
+cli study --out $OUT/study-multitask --preset multitask --seeds $MULTITASK_SEEDS >> $OUT/study-multitask.log 2>&1

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# At a session's stop, after the runner is stopped: copy each unfinished seed run of the studies (its newest
-# checkpoint, config.json, progress.csv, eval_history.json and tensorboard files) into partial/<study>/seed-<k> beside this file, with the
-# study's study_config.json, for run_study.sh to restore on the next machine. Finished seeds (final_evaluation.json)
-# are published instead, not kept here.
+# At a session's stop, after the runner is stopped: publish the finished seed runs (publish.sh), and copy each
+# unfinished one (its newest checkpoint, config.json, progress.csv, eval_history.json and tensorboard files) into
+# partial/<study>/seed-<k> beside this file, with the study's study_config.json, for run_study.sh to restore on the
+# next machine.
 set -u
 OUT=${OUT:-$HOME/ml10-runs}
 HERE=$(cd "$(dirname "$0")" && pwd)
+$HERE/publish.sh
 for run in $OUT/study-*/seed-*; do
   [ -d $run/checkpoints ] || continue
   [ -f $run/final_evaluation.json ] && continue

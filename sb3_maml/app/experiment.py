@@ -54,7 +54,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     "tuned": {"baseline": "linear", "num_inner_steps": 2, "learn_inner_lr": True},
 }
 # The multi-task control of the tuned preset (issue 21): the same policy, baseline and outer TRPO step on the tasks'
-# data, without an inner step; evaluated after the same inner steps as MAML. It follows the tuned preset.
+# data, without an inner step. It follows the tuned preset. Its final evaluation goes through the same 0-3 inner
+# steps as MAML's (of the fixed inner_lr: it has no learned sizes); during training it is reported after
+# reported_steps(0) = 1 step, where the tuned preset's curves are after its 2 trained steps.
 PRESETS["multitask"] = {**PRESETS["tuned"], "num_inner_steps": 0, "learn_inner_lr": False}
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 

@@ -110,6 +110,13 @@ def test_fixed_inner_lr_keeps_one_step_size_over_the_tuned_preset_that_learns_th
     assert fixed.learn_inner_lr is False and dataclasses.replace(fixed, learn_inner_lr=True) == tuned
 
 
+def test_learn_inner_lr_and_fixed_inner_lr_together_are_refused_naming_both(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        parsed("train", "--out", "x", "--learn-inner-lr", "--fixed-inner-lr")
+    assert exit_info.value.code == 2
+    assert "--fixed-inner-lr: not allowed with argument --learn-inner-lr" in capsys.readouterr().err
+
+
 def test_preset_is_recorded_in_config_json_when_a_run_starts(tmp_path: Path) -> None:
     from sb3_maml.app.experiment import train
 

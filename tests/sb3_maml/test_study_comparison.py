@@ -51,12 +51,30 @@ def test_each_study_gets_its_seed_level_success_its_paired_gains_and_its_welch_d
     assert "| tuned | +7.0 [-4.7, 18.7] | +15.0 [" in markdown and "Difference from multitask (points)" in markdown
 
 
-def test_a_study_that_evaluated_more_steps_is_compared_on_the_steps_both_have(tmp_path: Path) -> None:
-    a = write_study(tmp_path / "a", "tuned", [[1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 4.0, 5.0]])
+def test_a_study_that_evaluated_more_steps_is_compared_on_the_steps_both_have_and_the_rest_is_said_left_out(
+    tmp_path: Path,
+) -> None:
+    a = write_study(tmp_path / "a", "tuned", [[1.0, 2.0, 3.0, 4.0], [2.0, 3.0, 4.0, 5.0]], [[1.0, 2.0]] * 2)
     b = write_study(tmp_path / "b", "paper", [[1.0, 1.0], [1.0, 1.0]])
-    result = compare([load_study(a), load_study(b)])
+    result = compare([load_study(a), load_study(b)], reference="paper")
     assert result["splits"]["test"]["steps"] == [0, 1]
     assert len(result["splits"]["test"]["studies"]["tuned"]["success"]) == 2
+    assert len(result["splits"]["test"]["studies"]["tuned"]["difference"]) == 2
+    assert list(result["splits"]) == ["test"]
+    assert result["left_out"] == [
+        "training tasks: only in tuned",
+        "held-out tasks: k > 1 of tuned (not every study was evaluated after them)",
+    ]
+    assert "Left out, as not every study has it: training tasks: only in tuned; held-out" in comparison_markdown(result)
+
+
+@pytest.mark.parametrize("per_seed", [[], [[]], [1.0, 2.0]], ids=["no-seed", "no-step", "one-dimensional"])
+def test_a_study_whose_per_seed_success_is_not_a_seeds_by_steps_table_is_refused_naming_its_file(
+    tmp_path: Path, per_seed: list
+) -> None:
+    study = write_study(tmp_path / "broken", "tuned", per_seed)
+    with pytest.raises(ValueError, match=r"broken/study.json: the test split's per-seed success has shape"):
+        load_study(study)
 
 
 def test_the_comparison_of_a_committed_study_gives_the_success_and_gains_of_its_own_page(tmp_path: Path) -> None:

@@ -85,7 +85,8 @@ def training_options(
         "--num-inner-steps",
         type=NON_NEGATIVE_INT,
         help=f"inner steps in training (paper: {paper.num_inner_steps}); 0 trains the multi-task control (TRPO on "
-        "the tasks' data without an inner step), evaluated after one inner step of --inner-lr like MAML",
+        "the tasks' data without an inner step), reported after one inner step of --inner-lr like the paper's MAML "
+        "(its final evaluation goes through 0-3 steps, as MAML's does)",
     )
     step_sizes = group.add_mutually_exclusive_group()
     step_sizes.add_argument(

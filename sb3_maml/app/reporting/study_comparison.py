@@ -7,8 +7,13 @@ studies' ``study.json``. Every interval is over seeds, as on a study's own page:
 - a study's success after k steps: the t-interval on its seeds' means (:func:`~.statistics.t_interval`);
 - the gain of k steps: the t-interval on the seeds' own gains, paired within the study (:func:`~.statistics.gains`);
 - a study minus the reference: the Welch interval (:func:`~.statistics.welch_interval`), since the two studies'
-  models were trained independently. Seed k of both is scored on the same tasks, which the Welch interval does not
-  use: it is the wider, more cautious choice.
+  models were trained independently, and studies of different seed counts (3 tuned seeds, 2 control ones) cannot
+  be paired seed by seed. Seed k of both is scored on the same tasks, which the Welch interval does not use. It is
+  not the cautious choice in general: with 2-3 seeds it has more degrees of freedom than a paired interval, so it
+  is the narrower one unless the seeds' scores are clearly positively correlated across the two studies.
+
+What some studies lack is left out for all of them, and said so in ``comparison.json`` (``left_out``) and
+``comparison.md``: a split not every study has, and steps beyond the fewest a study evaluated.
 """
 
 from __future__ import annotations
@@ -49,7 +54,8 @@ def load_study(directory: Path, name: str | None = None) -> StudyScores:
     """The scores of the study whose aggregate is ``directory/study.json``, named ``name`` (default: its preset).
 
     :raises FileNotFoundError: if there is no ``study.json`` there.
-    :raises ValueError: if it holds no per-seed success of the MAML models.
+    :raises ValueError: if it holds no per-seed success of the MAML models, or one that is not a (seeds, steps)
+        table with at least one seed and one step.
     """
     path = Path(directory) / "study.json"
     if not path.is_file():
@@ -59,11 +65,17 @@ def load_study(directory: Path, name: str | None = None) -> StudyScores:
     study = json.loads(path.read_text())
     per_seed = {
         split: np.asarray(summary["maml"]["success_percent"]["per_seed"], dtype=np.float64)
-        for split, summary in study.get("splits", {}).items()
-        if summary.get("maml") and "per_seed" in summary["maml"].get("success_percent", {})
+        for split, summary in (study.get("splits") or {}).items()
+        if summary and summary.get("maml") and "per_seed" in (summary["maml"].get("success_percent") or {})
     }
     if not per_seed:
         raise ValueError(f"{path} holds no per-seed success of the MAML models: aggregate it again with this version")
+    for split, scores in per_seed.items():
+        if scores.ndim != 2 or 0 in scores.shape:
+            raise ValueError(
+                f"{path}: the {split} split's per-seed success has shape {scores.shape}; a study's is (seeds, steps) "
+                "with at least one seed and one step (k=0)"
+            )
     config = study.get("config", {})
     preset = config.get("preset")
     return StudyScores(
@@ -92,6 +104,11 @@ def compare(studies: Sequence[StudyScores], reference: str | None = None) -> dic
     splits = [split for split in SPLITS if all(split in s.per_seed for s in studies)]
     if not splits:
         raise ValueError("the studies share no split (training or held-out tasks)")
+    left_out = [
+        f"{SPLITS[split]}: only in {', '.join(s.name for s in studies if split in s.per_seed)}"
+        for split in SPLITS
+        if split not in splits and any(split in s.per_seed for s in studies)
+    ]
     by_name = {s.name: s for s in studies}
     out: dict[str, Any] = {
         "studies": [
@@ -111,9 +128,15 @@ def compare(studies: Sequence[StudyScores], reference: str | None = None) -> dic
             "difference": f"{100 * CONFIDENCE:.0f}% Welch interval: the two studies' seeds as independent samples",
         },
         "splits": {},
+        "left_out": left_out,
     }
     for split in splits:
         n_steps = min(s.per_seed[split].shape[1] for s in studies)
+        longer = [s.name for s in studies if s.per_seed[split].shape[1] > n_steps]
+        if longer:
+            left_out.append(
+                f"{SPLITS[split]}: k > {n_steps - 1} of {', '.join(longer)} (not every study was evaluated after them)"
+            )
         rows: dict[str, Any] = {}
         for s in studies:
             scores = s.per_seed[split][:, :n_steps]
@@ -146,6 +169,8 @@ def comparison_markdown(comparison: dict[str, Any]) -> str:
     intervals = comparison["intervals"]
     lines += ["", f"Brackets: success, {intervals['success']}; gains, {intervals['gain']}"]
     lines[-1] += f"; differences from {reference}, {intervals['difference']}." if reference else "."
+    if comparison["left_out"]:
+        lines += ["", "Left out, as not every study has it: " + "; ".join(comparison["left_out"]) + "."]
     for split, table in comparison["splits"].items():
         steps, rows = table["steps"], table["studies"]
         lines += ["", f"## {SPLITS[split].capitalize()}", "", "Success (%) after k inner steps:", ""]
@@ -201,7 +226,11 @@ def comparison_figure(comparison: dict[str, Any], path: Path) -> Path:
 
 
 def write_comparison(studies: Sequence[StudyScores], out: Path, reference: str | None = None) -> dict[str, Any]:
-    """Compare ``studies`` (:func:`compare`) and write :data:`FILES` into ``out``; the figure needs the plot extra."""
+    """Compare ``studies`` (:func:`compare`) and write :data:`FILES` into ``out``.
+
+    :raises ImportError: before anything is written, if matplotlib (the plot extra, for the figure) is missing.
+    """
+    figures.pyplot()
     comparison = compare(studies, reference)
     out.mkdir(parents=True, exist_ok=True)
     (out / "comparison.json").write_text(json.dumps(comparison, indent=1) + "\n")

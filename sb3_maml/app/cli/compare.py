@@ -20,7 +20,11 @@ def add_compare_command(commands: argparse._SubParsersAction) -> None:
     )
     compare.add_argument("studies", type=Path, nargs="+", metavar="STUDY_DIR", help="study directories (2 or more)")
     compare.add_argument(
-        "--names", nargs="+", metavar="NAME", help="a name per study, in order (default: each study's preset)"
+        "--names",
+        nargs="+",
+        metavar="NAME",
+        help="a name per study, in order (default: each study's preset); put it after the directories, as it takes "
+        "every word that follows",
     )
     compare.add_argument(
         "--reference", metavar="NAME", help="the study the others are compared with (a name), e.g. the control"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Issue 21 section 5: the tuned preset's study (3 seeds x 300 iterations) and the multi-task control (2 seeds x 300),
-# one run after another; re-running continues where it stopped (every run is checkpointed every 10 iterations).
+# one run after another (in the order at the end); re-running continues where it stopped (every run is
+# checkpointed every 10 iterations).
 #   CODE=<a git archive export of the code> ./run_study.sh
 # Runs that the lever comparison already made with the same configuration and seed are continued to 300 iterations
 # (`train --resume DIR --iterations 300`: their first iterations are those of the 300-iteration run) instead of
@@ -50,9 +51,11 @@ continued() {  # study-dir seed source-run: a copy of the source as the study's 
 TUNED_FLAGS=${TUNED_FLAGS?the flags of the chosen arm over --preset tuned (may be empty), e.g. "--learn-inner-lr"}
 TUNED_SEED0=${TUNED_SEED0:?the chosen arm's 120-iteration run}
 TUNED_SEED1=${TUNED_SEED1:?the chosen arm's 40-iteration seed-1 run}
+# The tuned study's seeds and the control's alternate, so that at any stop the finished ones pair up seed by seed:
+# tuned 0, control 0, tuned 1, control 1, then the control's aggregate and the tuned study's new seed 2.
 continued $OUT/study-tuned 0 $TUNED_SEED0
-continued $OUT/study-tuned 1 $TUNED_SEED1
-cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds $TUNED_SEEDS >> $OUT/study-tuned.log 2>&1
 continued $OUT/study-multitask 0 $LEVERS/multitask-seed0
+continued $OUT/study-tuned 1 $TUNED_SEED1
 continued $OUT/study-multitask 1 $LEVERS/multitask-seed1
 cli study --out $OUT/study-multitask --preset multitask --seeds $MULTITASK_SEEDS >> $OUT/study-multitask.log 2>&1
+cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds $TUNED_SEEDS >> $OUT/study-tuned.log 2>&1

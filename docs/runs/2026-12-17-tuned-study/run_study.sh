@@ -31,6 +31,8 @@ for part in $HERE/tuned-seed-* $HERE/multitask-seed-* $HERE/partial/study-*/seed
 done
 cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
 continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations
+  # and finished there: `reproduce --resume` trains what is left, then writes the final evaluation, the videos and
+  # the report, as the study's own seeds end (a seed already at 300 iterations gets only those).
   local dest=$1/seed-$2 src=$3
   if [ ! -d $dest ]; then
     [ -f $src/config.json ] || { echo "no run in $src: seed $2 starts afresh in the study"; return; }
@@ -45,7 +47,7 @@ continued() {  # study-dir seed source-run: a copy of the source as the study's 
     fi
   fi
   [ -f $dest/final_evaluation.json ] && return  # finished (here, or restored from its published copy)
-  [ -f $dest/checkpoints/maml_00300_iterations.zip ] || cli train --resume $dest --iterations 300 >> $dest.log 2>&1
+  cli reproduce --resume $dest --iterations 300 >> $dest.log 2>&1
 }
 # The tuned preset: what the 120-iteration comparison chose (TUNED_FLAGS, and the two runs it continues).
 TUNED_FLAGS=${TUNED_FLAGS?the flags of the chosen arm over --preset tuned (may be empty), e.g. "--learn-inner-lr"}

@@ -36,6 +36,12 @@ def saved_point_nav_model(tmp: Path) -> Path:
     return path
 
 
+def saved_learned_sizes_model(tmp: Path) -> Path:
+    path = tmp / "learned.zip"
+    tiny(learn_inner_lr=True).save(path)
+    return path
+
+
 def corrupted(tmp: Path) -> Path:
     path = saved_point_nav_model(tmp)
     path.write_bytes(path.read_bytes()[:100])
@@ -96,6 +102,13 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         lambda tmp: main(["evaluate", str(saved_point_nav_model(tmp)), "--out", str(tmp / "e"), "--tasks", "1"]),
         2,
         "spaces do not match|Observation spaces",
+    ),
+    "evaluate-inner-lr-learned": (
+        lambda tmp: main(
+            ["evaluate", str(saved_learned_sizes_model(tmp)), "--out", str(tmp / "e"), "--inner-lr", "0.01"]
+        ),
+        2,
+        "learned its inner step sizes",
     ),
     "study-other-configuration": (
         lambda tmp: _study_config(tmp) and main(["study", "--smoke", "--out", str(tmp), "--iterations", "1"]),

@@ -326,6 +326,9 @@ def final_evaluation(
         "seed": seed,
         "deterministic": config.deterministic_eval,
         "protocol": config.protocol,
+        # The inner step it adapted with: the learned per-step sizes, or this fixed size (``evaluate --inner-lr``
+        # may set another than the model was trained with).
+        "inner_lr": None if model.learn_inner_lr else model.inner_lr,
         **benchmark_facts(test_env, config.protocol),
     }
     logger.info(

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import ml10_gym
@@ -99,6 +100,22 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
     assert results["evaluation"]["deterministic"] is True
     assert "Deterministic evaluation" in (out / "results.md").read_text()
     assert (out / "fig2_adaptation_steps.png").is_file() and (out / "fig5_test_tasks.png").is_file()
+
+
+def test_evaluate_with_inner_lr_adapts_with_that_fixed_step_and_records_it(smoke_run: Path, tmp_path: Path) -> None:
+    common = ["--adaptation-steps", "1", "--episodes", "1", "--tasks", "2", "--max-episode-steps", "10"]
+    finals = {}
+    for inner_lr in (None, "0.1", "0.001"):
+        out = tmp_path / f"eval-{inner_lr}"
+        extra = [] if inner_lr is None else ["--inner-lr", inner_lr]
+        assert main(["evaluate", str(smoke_run / "model.zip"), "--out", str(out), *common, *extra]) == 0
+        finals[inner_lr] = json.loads((out / "final_evaluation.json").read_text())
+    assert finals[None]["inner_lr"] == finals["0.1"]["inner_lr"] == 0.1  # the smoke run's own step
+    assert finals[None]["test"]["maml"]["returns"] == finals["0.1"]["test"]["maml"]["returns"]
+    assert finals["0.001"]["inner_lr"] == 0.001
+    before, after = (np.asarray(finals["0.001"]["test"]["maml"]["returns"])[:, k] for k in (0, 1))
+    assert np.array_equal(before, np.asarray(finals["0.1"]["test"]["maml"]["returns"])[:, 0])  # same start
+    assert not np.array_equal(after, np.asarray(finals["0.1"]["test"]["maml"]["returns"])[:, 1])  # another step
 
 
 @pytest.mark.parametrize(

@@ -24,6 +24,7 @@ from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml.app.cli.compare import add_compare_command, run_compare
 from sb3_maml.app.cli.options import (
     EPISODE_STEPS,
+    POSITIVE_FLOAT,
     POSITIVE_INT,
     evaluation_mode_options,
     given_overrides,
@@ -140,6 +141,13 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
         help=f"episode length, 1-{MAX_EPISODE_STEPS} (default {paper.max_episode_steps}, the paper's)",
     )
     evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    evaluate.add_argument(
+        "--inner-lr",
+        type=POSITIVE_FLOAT,
+        help="adapt with inner steps of this fixed size instead of the one the model was trained with (and the "
+        "untrained baseline too), e.g. to give the multi-task control a step size of its own, chosen with --env "
+        "ML10-train-v0; not for a model that learned its step sizes (default: the model's)",
+    )
     evaluation_mode_options(evaluate, default=paper.deterministic_eval)
 
 
@@ -196,7 +204,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     from sb3_maml.app.experiment import final_evaluation
     from sb3_maml.app.reporting.report import make_report
 
-    model = saved_model(args.model)
+    model = saved_model(args.model, args.inner_lr)
     sampling_of(args).apply(model)
     config = dataclasses.replace(
         CONFIGS["paper"],

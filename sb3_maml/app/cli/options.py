@@ -246,13 +246,21 @@ def no_video_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def saved_model(path: Path) -> MAMLTRPO:
-    """The model saved at ``path`` by :meth:`MAMLTRPO.save`.
+def saved_model(path: Path, inner_lr: float | None = None) -> MAMLTRPO:
+    """The model saved at ``path`` by :meth:`MAMLTRPO.save`, adapting with the fixed step size ``inner_lr`` instead of
+    its own if that is given.
 
     :raises FileNotFoundError: if there is no file there.
+    :raises ValueError: for an ``inner_lr`` with a model that learned its step sizes (it adapts with those).
     """
     from sb3_maml.maml_trpo import MAMLTRPO
 
     if not path.is_file():
         raise FileNotFoundError(f"no model file at {path}")
-    return MAMLTRPO.load(path)
+    model = MAMLTRPO.load(path, custom_objects=None if inner_lr is None else {"inner_lr": inner_lr})
+    if inner_lr is not None and model.learn_inner_lr:
+        raise ValueError(
+            f"{path} learned its inner step sizes (learn_inner_lr) and adapts with them: --inner-lr sets the step "
+            "of a model trained with a fixed one (the paper preset's, or the multi-task control's)"
+        )
+    return model

@@ -28,6 +28,12 @@ for study in tuned multitask; do
     echo "published $dest"
   done
 done
+for run in $OUT/control-step-size-seed*; do  # the control's evaluations with a step size of its own
+  [ -d $run ] || continue
+  dest=$HERE/$(basename $run)
+  mkdir -p $dest && cp -r $run/. $dest/
+  echo "published $dest"
+done
 if [ -n "$missing" ]; then
   echo "not aggregated yet: no final evaluation for$missing (run run_study.sh again)"
   exit 0

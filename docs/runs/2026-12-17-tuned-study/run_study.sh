@@ -29,6 +29,9 @@ for part in $HERE/tuned-seed-* $HERE/multitask-seed-* $HERE/partial/study-*/seed
   [ -f $HERE/partial/$study/study_config.json ] && [ ! -f $OUT/$study/study_config.json ] && cp $HERE/partial/$study/study_config.json $OUT/$study/
   echo "$(date -u +%T) restored $OUT/$study/$seed from $part"
 done
+for part in $HERE/control-step-size-seed*; do  # the control's published evaluations with a step of its own
+  [ -d $part ] && [ ! -d $OUT/$(basename $part) ] && cp -r $part $OUT/
+done
 cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
 continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations
   # and finished there: `reproduce --resume` trains what is left, then writes the final evaluation, the videos and
@@ -60,4 +63,9 @@ continued $OUT/study-multitask 0 $LEVERS/multitask-seed0
 continued $OUT/study-tuned 1 $TUNED_SEED1
 continued $OUT/study-multitask 1 $LEVERS/multitask-seed1
 cli study --out $OUT/study-multitask --preset multitask --seeds $MULTITASK_SEEDS >> $OUT/study-multitask.log 2>&1
+for seed in $MULTITASK_SEEDS; do  # the control with a step size of its own, chosen on training tasks
+  [ -f $OUT/study-multitask/seed-$seed/final_evaluation.json ] || continue
+  MODEL=$OUT/study-multitask/seed-$seed/model.zip SEED=$seed OUT=$OUT/control-step-size-seed$seed PYTHONPATH=$CODE \
+    PY=$PY $HERE/control_step_size.sh >> $OUT/control-step-size.log 2>&1
+done
 cli study --out $OUT/study-tuned --preset tuned $TUNED_FLAGS --seeds $TUNED_SEEDS >> $OUT/study-tuned.log 2>&1

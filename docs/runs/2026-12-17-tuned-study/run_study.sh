@@ -4,7 +4,7 @@
 # checkpointed every 10 iterations).
 #   CODE=<a git archive export of the code> ./run_study.sh
 # Runs that the lever comparison already made with the same configuration and seed are continued to 300 iterations
-# (`train --resume DIR --iterations 300`: their first iterations are those of the 300-iteration run) instead of
+# (`reproduce --resume DIR --iterations 300`: their first iterations are those of the 300-iteration run) instead of
 # being trained again from the start: seed 0 from its 120-iteration run, seed 1 and the control's seeds from their
 # 40-iteration runs (copies, in the study's directory; the published runs stay as they are).
 set -u

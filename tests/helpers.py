@@ -168,3 +168,39 @@ class StepLog(BaseCallback):
 
 TASKS = [(0.1, 0.2), (-0.3, 0.1), (0.4, -0.4), (0.0, 0.3)]
 """PointNav goals used by the sampler tests."""
+
+
+# Faults of sampler workers ------------------------------------------------------------------------------------------
+
+HANG_SECONDS = 900.0
+"""How long a "stuck simulator" sleeps in the fault tests: far beyond the timeouts they give the samplers and any
+start-up delay of a loaded 2-core machine (replacing a hung Ray actor and collecting its block again once took 71 s
+there), so a collection that ends before it did not wait for the hang."""
+
+
+def hang(pid_file: str) -> None:
+    """Write this process's PID to ``pid_file``, then sleep :data:`HANG_SECONDS`, as a stuck simulator would."""
+    import os
+    import time
+
+    with open(pid_file, "w") as file:
+        file.write(str(os.getpid()))
+    time.sleep(HANG_SECONDS)
+
+
+def is_gone(pid_file: str, within: float = 60.0) -> bool:
+    """Whether the process whose PID :func:`hang` wrote is gone (exited, or a zombie) within ``within`` seconds."""
+    import time
+
+    with open(pid_file) as file:
+        pid = int(file.read())
+    deadline = time.monotonic() + within
+    while time.monotonic() < deadline:
+        try:
+            with open(f"/proc/{pid}/stat") as stat:
+                if stat.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.2)
+    return False

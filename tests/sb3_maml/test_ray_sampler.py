@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
 from sb3_maml.sampling import LocalSampler, ProcessSampler, RaySampler, Rollouts, StopCollection, VecEnvSampler
-from tests.helpers import TASKS, TINY, StepLog, point_nav
+from tests.helpers import HANG_SECONDS, TASKS, TINY, StepLog, hang, is_gone, point_nav
 
 pytestmark = pytest.mark.ray
 
@@ -228,7 +228,7 @@ class FailsOnce(PointNavEnv):
         if self.flag and claim(self.flag):
             if self.fault == "die":  # as the OOM killer would
                 os.kill(os.getpid(), signal.SIGKILL)
-            time.sleep(60)  # as a stuck simulator would
+            hang(self.flag + ".pid")
         return super().step(action)
 
 
@@ -256,11 +256,12 @@ def test_a_killed_actor_is_restarted_and_its_block_collected_again(with_ray: Non
 def test_a_hung_actor_is_killed_after_the_timeout_and_its_block_collected_again(with_ray: None, tmp_path: Path) -> None:
     reference, _ = in_process(25)
     flag = tmp_path / "hang"
-    flag.write_text("")  # the first env to step removes it and sleeps 60 s
+    flag.write_text("")  # the first env to step removes it and hangs (HANG_SECONDS)
     sampler = RaySampler(fails_once_factory(str(flag), "hang"), POLICY, 2, timeout=3.0, **QUARTER)
     start = time.monotonic()
     rollouts, _ = collect(sampler)
-    assert time.monotonic() - start < 40 and sampler.restarts == 1  # after ~3 s, not the 60 s hang
+    assert time.monotonic() - start < HANG_SECONDS and sampler.restarts == 1  # replaced, not waited for
+    assert is_gone(f"{flag}.pid")  # the hung actor's process was killed, not left sleeping
     assert_same_rollouts(rollouts, reference)
     sampler.close()
 

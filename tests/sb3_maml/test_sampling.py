@@ -14,7 +14,7 @@ from sb3_maml import MAMLTRPO, adaptation
 from sb3_maml.envs import PointNavEnv
 from sb3_maml.sampling import ProcessSampler, SamplerError, VecEnvSampler
 from sb3_maml.sampling.base import action_noise
-from tests.helpers import TASKS, TINY, StepLog, point_nav
+from tests.helpers import HANG_SECONDS, TASKS, TINY, StepLog, hang, is_gone, point_nav
 
 
 def train(n_workers: int, iterations: int = 2, **overrides: Any) -> tuple[MAMLTRPO, StepLog]:
@@ -170,15 +170,14 @@ class HangsOnce(PointNavEnv):
 
     def step(self, action: Any) -> Any:
         import os
-        import time
 
         if self.flag and os.path.exists(self.flag):
             os.remove(self.flag)
-            time.sleep(60)
+            hang(self.flag + ".pid")
         return super().step(action)
 
 
-def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
+def test_a_hung_worker_is_killed_after_the_timeout_and_the_collection_completes(tmp_path: Any) -> None:
     import time
 
     flag = tmp_path / "hang"
@@ -192,7 +191,8 @@ def test_a_hung_worker_is_detected_within_the_timeout(tmp_path: Any) -> None:
     sampler, params = worker_sampler(n_workers=1, timeout=10.0, env_factory=factory)
     start = time.monotonic()
     rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 0)
-    assert time.monotonic() - start < 50 and sampler.restarts == 1  # detected after ~10 s, not the 60 s hang
+    assert time.monotonic() - start < HANG_SECONDS and sampler.restarts == 1  # replaced, not waited for
+    assert is_gone(f"{flag}.pid")  # the hung worker was killed, not left sleeping
     assert rollouts.observations.shape == (4, 20, 2)
     sampler.close()
 

@@ -103,6 +103,16 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         2,
         "spaces do not match|Observation spaces",
     ),
+    "evaluate-unknown-env": (
+        lambda tmp: main(
+            [
+                *("evaluate", str(saved_point_nav_model(tmp)), "--out", str(tmp / "e")),
+                *("--env", "MAML-PointNav-v0", "--train-env", "ML10-trian-v0"),
+            ]
+        ),
+        2,
+        "--train-env ML10-trian-v0: .* doesn't exist. Did you mean: `ML10-train`",
+    ),
     "evaluate-inner-lr-learned": (
         lambda tmp: main(
             ["evaluate", str(saved_learned_sizes_model(tmp)), "--out", str(tmp / "e"), "--inner-lr", "0.01"]

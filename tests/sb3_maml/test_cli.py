@@ -118,6 +118,28 @@ def test_evaluate_with_inner_lr_adapts_with_that_fixed_step_and_records_it(smoke
     assert not np.array_equal(after, np.asarray(finals["0.1"]["test"]["maml"]["returns"])[:, 1])  # another step
 
 
+def test_evaluate_with_train_env_records_both_splits_and_its_seeds_aggregate_into_a_study_that_compares(
+    smoke_study: Path, tmp_path: Path
+) -> None:
+    own_step = tmp_path / "own-step"
+    common = ["--adaptation-steps", "1", "--episodes", "1", "--tasks", "5", "--max-episode-steps", "10"]
+    for seed in (0, 1):  # the smoke study's two models, each with a step of its own, on both splits
+        model = smoke_study / f"seed-{seed}" / "model.zip"
+        argv = ["evaluate", str(model), "--out", str(own_step / f"seed-{seed}"), "--seed", str(seed), *common]
+        assert main([*argv, "--inner-lr", "0.01", "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
+    final = json.loads((own_step / "seed-0" / "final_evaluation.json").read_text())
+    assert len(final["train"]["maml"]["returns"]) == 10 and len(final["test"]["maml"]["returns"]) == 5
+    assert sorted(final["train"]["maml"]["task_names"]) == sorted(ml10_gym.TRAIN_TASKS)  # each split, its own name
+    assert sorted(final["test"]["maml"]["task_names"]) == sorted(ml10_gym.TEST_TASKS)
+    assert main(["study", "--aggregate", str(own_step)]) == 0
+    study = json.loads((own_step / "study.json").read_text())
+    assert [run["seed"] for run in study["runs"]] == [0, 1] and sorted(study["splits"]) == ["test", "train"]
+    out = tmp_path / "compared"
+    assert main(["compare", str(smoke_study), str(own_step), "--names", "fixed", "own", "--out", str(out)]) == 0
+    comparison = json.loads((out / "comparison.json").read_text())
+    assert [comparison["splits"][split]["steps"] for split in ("train", "test")] == [[0, 1], [0, 1]]
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Publish every finished seed run of the studies beside this page (tuned-seed-<k>/, multitask-seed-<k>/: without
 # checkpoints or tensorboard files), and once every seed of plan.sh has finished, aggregate each study and put the
-# paper preset's study, the tuned one and the control side by side (compared/). Safe to run at any stop: unfinished
-# seeds are left to save_partial.sh, which runs this first.
+# paper preset's study, the tuned one and the control (with MAML's step and with the step chosen for each of its seeds
+# by control_step_size.sh) side by side (compared/). Safe to run at any stop: unfinished seeds are left to
+# save_partial.sh, which runs this first.
 #   ./publish.sh        (reads ~/ml10-runs/study-tuned and ~/ml10-runs/study-multitask; OUT= to read elsewhere)
 set -eu
 PY=${PY:-/work/main/.venv/bin/python}
@@ -31,15 +32,25 @@ done
 for run in $OUT/control-step-size-seed*; do  # the control's evaluations with a step size of its own
   [ -d $run ] || continue
   dest=$HERE/$(basename $run)
-  mkdir -p $dest && cp -r $run/. $dest/
+  rm -rf $dest && cp -r $run $dest
   echo "published $dest"
 done
 if [ -n "$missing" ]; then
   echo "not aggregated yet: no final evaluation for$missing (run run_study.sh again)"
   exit 0
 fi
+for seed in $MULTITASK_SEEDS; do  # the control with the step size chosen for each seed (control_step_size.sh)
+  chosen=$HERE/control-step-size-seed$seed/chosen.json
+  [ -f $chosen ] || { echo "not aggregated yet: no $chosen (run run_study.sh again)"; exit 0; }
+done
 for study in tuned multitask; do
   cli study --aggregate $HERE/$study-seed-* --into $HERE/$study-study
 done
-cli compare $HERE/../2026-12-13-study-3-seeds $HERE/tuned-study $HERE/multitask-study \
-  --names paper tuned multitask --reference multitask --out $HERE/compared
+own=()  # each control seed's evaluation with its own step size, as the runs of one study
+for seed in $MULTITASK_SEEDS; do
+  size=$($PY -c "import json, sys; print(json.load(open(sys.argv[1]))['chosen'])" $HERE/control-step-size-seed$seed/chosen.json)
+  own+=($HERE/control-step-size-seed$seed/inner-lr-$size)
+done
+cli study --aggregate ${own[@]} --into $HERE/multitask-own-step-study
+cli compare $HERE/../2026-12-13-study-3-seeds $HERE/tuned-study $HERE/multitask-study $HERE/multitask-own-step-study \
+  --names paper tuned multitask multitask-own-step --reference multitask --out $HERE/compared

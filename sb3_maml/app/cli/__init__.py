@@ -26,6 +26,7 @@ from sb3_maml.app.cli.options import (
     EPISODE_STEPS,
     POSITIVE_FLOAT,
     POSITIVE_INT,
+    check_env_fits,
     evaluation_mode_options,
     given_overrides,
     no_video_option,
@@ -89,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     evaluate = commands.add_parser(
         "evaluate",
-        help="held-out adaptation of a saved model over 0-3 steps, with the untrained baseline",
+        help="held-out (and training, --train-env) adaptation of a saved model over 0-3 steps, with the untrained "
+        "baseline",
         description=textwrap.fill(
             "Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
             "architecture; write final_evaluation.json and the figures below that it allows into --out.",
@@ -128,10 +130,18 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
     evaluate.add_argument(
         "--env", default=paper.eval_env, help=f"held-out meta-env id (default {paper.eval_env}, the paper's)"
     )
+    evaluate.add_argument(
+        "--train-env",
+        metavar="ID",
+        help="also adapt on this meta-env's tasks, recorded as the training split as reproduce's final evaluation "
+        f"records it (e.g. {paper.env}), so that the directory aggregates with ml10-maml study --aggregate into a "
+        "study of both splits (default: held-out tasks only)",
+    )
     for flag, default, what in (
         ("--adaptation-steps", paper.final_adaptation_steps, "gradient steps"),
         ("--episodes", paper.eval_episodes, "episodes per task and step"),
         ("--tasks", paper.final_test_tasks, "held-out tasks"),
+        ("--train-tasks", paper.final_train_tasks, "training tasks, with --train-env"),
     ):
         evaluate.add_argument(flag, type=POSITIVE_INT, default=default, help=f"{what} (default {default}, the paper's)")
     evaluate.add_argument(
@@ -206,17 +216,22 @@ def _evaluate(args: argparse.Namespace) -> None:
 
     model = saved_model(args.model, args.inner_lr)
     sampling_of(args).apply(model)
+    for flag, env_id in (("--env", args.env), ("--train-env", args.train_env)):
+        if env_id is not None:
+            check_env_fits(model, env_id, flag)  # before the first evaluation, which the second's error would lose
     config = dataclasses.replace(
         CONFIGS["paper"],
         eval_env=args.env,
+        env=args.train_env or args.env,
         final_adaptation_steps=args.adaptation_steps,
         eval_episodes=args.episodes,
         final_test_tasks=args.tasks,
+        final_train_tasks=args.train_tasks,
         max_episode_steps=args.max_episode_steps,
         num_inner_steps=model.num_inner_steps,
         deterministic_eval=args.deterministic_eval,
         protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    final_evaluation(model, args.out, config, args.seed, include_train=False)
+    final_evaluation(model, args.out, config, args.seed, include_train=args.train_env is not None)
     make_report(args.out)

@@ -246,6 +246,28 @@ def no_video_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def check_env_fits(model: MAMLTRPO, env_id: str, flag: str) -> None:
+    """Make the meta-env ``env_id`` (given as ``flag``) and check that ``model`` can act in it.
+
+    :raises ValueError: naming ``flag`` and ``env_id``, if no such env is registered (with Gymnasium's nearest id), or
+        if its observation or action space is not the model's.
+    """
+    import contextlib
+
+    import gymnasium as gym
+    from stable_baselines3.common.utils import check_for_correct_spaces
+
+    try:
+        env = gym.make(env_id)
+    except gym.error.Error as error:
+        raise ValueError(f"{flag} {env_id}: {error}") from error
+    with contextlib.closing(env):
+        try:
+            check_for_correct_spaces(env, model.observation_space, model.action_space)
+        except ValueError as error:
+            raise ValueError(f"{flag} {env_id} does not fit the model: {error}") from error
+
+
 def saved_model(path: Path, inner_lr: float | None = None) -> MAMLTRPO:
     """The model saved at ``path`` by :meth:`MAMLTRPO.save`, adapting with the fixed step size ``inner_lr`` instead of
     its own if that is given.

@@ -29,8 +29,9 @@ for part in $HERE/tuned-seed-* $HERE/multitask-seed-* $HERE/partial/study-*/seed
   [ -f $HERE/partial/$study/study_config.json ] && [ ! -f $OUT/$study/study_config.json ] && cp $HERE/partial/$study/study_config.json $OUT/$study/
   echo "$(date -u +%T) restored $OUT/$study/$seed from $part"
 done
-for part in $HERE/control-step-size-seed*; do  # the control's published evaluations with a step of its own
-  [ -d $part ] && [ ! -d $OUT/$(basename $part) ] && cp -r $part $OUT/
+for part in $HERE/control-step-size-seed*; do  # the control's published evaluations with a step of its own (those
+  # of both splits, with their chosen.json; not the separate training and held-out ones of seed 0's first sweep)
+  [ -f $part/chosen.json ] && [ ! -d $OUT/$(basename $part) ] && cp -r $part $OUT/
 done
 cli() { echo "$(date -u +%T) $*"; PYTHONPATH=$CODE $PY -m $CLI "$@" --no-progress-bar; echo "$(date -u +%T) rc=$?"; }
 continued() {  # study-dir seed source-run: a copy of the source as the study's seed-<k>, continued to 300 iterations

@@ -93,8 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="held-out (and training, --train-env) adaptation of a saved model over 0-3 steps, with the untrained "
         "baseline",
         description=textwrap.fill(
-            "Adapt a saved model to held-out tasks for 0..K steps, beside an untrained baseline of the same "
-            "architecture; write final_evaluation.json and the figures below that it allows into --out.",
+            "Adapt a saved model to held-out tasks (and with --train-env to training tasks) for 0..K steps, beside "
+            "an untrained baseline of the same architecture; write final_evaluation.json and the figures below that "
+            "it allows into --out.",
             100,
         ),
         epilog=FIGURES_EPILOG,
@@ -155,8 +156,8 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
         "--inner-lr",
         type=POSITIVE_FLOAT,
         help="adapt with inner steps of this fixed size instead of the one the model was trained with (and the "
-        "untrained baseline too), e.g. to give the multi-task control a step size of its own, chosen with --env "
-        "ML10-train-v0; not for a model that learned its step sizes (default: the model's)",
+        "untrained baseline too), e.g. to give the multi-task control a step size of its own, chosen on training "
+        "tasks (--train-env); not for a model that learned its step sizes (default: the model's)",
     )
     evaluation_mode_options(evaluate, default=paper.deterministic_eval)
 

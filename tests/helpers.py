@@ -178,29 +178,41 @@ start-up delay of a loaded 2-core machine (replacing a hung Ray actor and collec
 there), so a collection that ends before it did not wait for the hang."""
 
 
+def _start_time(pid: int) -> str | None:
+    """The start time (in clock ticks after boot) of process ``pid``, ``None`` if it is gone or a zombie: with the
+    PID it names one process, whatever PIDs are reused later."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            fields = stat.read().rsplit(")", 1)[1].split()  # after the name, which may hold spaces and parentheses
+    except FileNotFoundError:
+        return None
+    return None if fields[0] == "Z" else fields[19]
+
+
 def hang(pid_file: str) -> None:
-    """Write this process's PID to ``pid_file``, then sleep :data:`HANG_SECONDS`, as a stuck simulator would."""
+    """Write this process's PID and start time to ``pid_file``, then sleep :data:`HANG_SECONDS`, as a stuck simulator
+    would."""
     import os
     import time
 
     with open(pid_file, "w") as file:
-        file.write(str(os.getpid()))
+        file.write(f"{os.getpid()} {_start_time(os.getpid())}")
     time.sleep(HANG_SECONDS)
 
 
 def is_gone(pid_file: str, within: float = 60.0) -> bool:
-    """Whether the process whose PID :func:`hang` wrote is gone (exited, or a zombie) within ``within`` seconds."""
+    """Whether the process :func:`hang` recorded in ``pid_file`` is gone (exited, or a zombie) within ``within``
+    seconds. One still there then is killed, so that a failing test leaves no sleeping process behind."""
+    import os
+    import signal
     import time
 
     with open(pid_file) as file:
-        pid = int(file.read())
+        pid, started = file.read().split()
     deadline = time.monotonic() + within
-    while time.monotonic() < deadline:
-        try:
-            with open(f"/proc/{pid}/stat") as stat:
-                if stat.read().rsplit(")", 1)[1].split()[0] == "Z":
-                    return True
-        except FileNotFoundError:
-            return True
+    while _start_time(int(pid)) == started:
+        if time.monotonic() > deadline:
+            os.kill(int(pid), signal.SIGKILL)
+            return False
         time.sleep(0.2)
-    return False
+    return True

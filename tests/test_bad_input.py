@@ -113,6 +113,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         2,
         "--train-env ML10-trian-v0: .* doesn't exist. Did you mean: `ML10-train`",
     ),
+    "evaluate-train-tasks-alone": (
+        lambda tmp: main(["evaluate", str(tmp / "m.zip"), "--out", str(tmp / "e"), "--train-tasks", "5"]),
+        2,
+        "--train-tasks goes with --train-env",
+    ),
     "evaluate-inner-lr-learned": (
         lambda tmp: main(
             ["evaluate", str(saved_learned_sizes_model(tmp)), "--out", str(tmp / "e"), "--inner-lr", "0.01"]

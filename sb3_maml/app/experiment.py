@@ -204,6 +204,9 @@ class Sampling:
         model.sampler_class, model.sampler_kwargs = kwargs["sampler_class"], kwargs["sampler_kwargs"] or {}
 
 
+RUN_CONFIG = "config.json"
+"""A run directory's configuration, seed, versions and resumes (written by :func:`train`)."""
+
 CONFIGS: dict[str, ExperimentConfig] = {
     "paper": ExperimentConfig(),
     # The same pipeline on a budget of a few minutes on 2 cores: every family, tiny episodes.
@@ -263,12 +266,12 @@ def train(
         done = model.iterations_done
         history = truncated_history(history_path, done)
         model.set_logger(run_logger(out, iteration=done, purge_step=model.num_timesteps + 1))
-        record_resume(out / "config.json", iterations=config.iterations)
+        record_resume(out / RUN_CONFIG, iterations=config.iterations)
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(
-            out / "config.json",
+            out / RUN_CONFIG,
             {
                 "config": dataclasses.asdict(config),
                 "seed": seed,
@@ -307,10 +310,18 @@ def train(
 
 
 def final_evaluation(
-    model: MAMLTRPO, out: Path, config: ExperimentConfig, seed: int = 0, include_train: bool = True
+    model: MAMLTRPO,
+    out: Path,
+    config: ExperimentConfig,
+    seed: int = 0,
+    include_train: bool = True,
+    model_record: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Held-out adaptation over 0..``final_adaptation_steps`` steps, MAML and the untrained baseline, and
-    adaptation on training tasks; written to ``out/final_evaluation.json``."""
+    adaptation on training tasks; written to ``out/final_evaluation.json``.
+
+    :param model_record: what to record as ``model`` there, for a model evaluated outside its run directory
+        (:func:`evaluated_model`)."""
     test_env = gym.make(config.eval_env, max_episode_steps=config.max_episode_steps)
     common: dict[str, Any] = {
         "num_inner_steps": config.final_adaptation_steps,
@@ -330,6 +341,7 @@ def final_evaluation(
         # may set another than the model was trained with).
         "inner_lr": None if model.learn_inner_lr else model.inner_lr,
         **benchmark_facts(test_env, config.protocol),
+        **({"model": model_record} if model_record is not None else {}),
     }
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
@@ -344,6 +356,19 @@ def final_evaluation(
         results["train"] = _maml_and_baseline(model, train_env, {**common, "n_tasks": config.final_train_tasks})
     write_json_atomic(out / "final_evaluation.json", results)
     return results
+
+
+def evaluated_model(model: MAMLTRPO, path: Path) -> dict[str, Any]:
+    """What ``ml10-maml evaluate`` records of the model saved at ``path``: the path, its meta-iterations, and the
+    configuration and seed of the run that trained it (``run``: its config.json, if one lies beside the model;
+    else ``None``), so that evaluations of a study's models aggregate as that study's seeds."""
+    beside = Path(path).parent / RUN_CONFIG
+    run = json.loads(beside.read_text()) if beside.is_file() else None
+    return {
+        "path": str(path),
+        "iterations": model.num_timesteps // model.steps_per_iteration,
+        "run": None if run is None else {"config": run.get("config", {}), "seed": run.get("seed")},
+    }
 
 
 def _maml_and_baseline(model: MAMLTRPO, env: gym.Env, kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -453,7 +478,7 @@ def load_run(out: Path) -> tuple[ExperimentConfig, int]:
 
     :raises FileNotFoundError: if ``out`` is not a run directory.
     """
-    if not (out / "config.json").is_file():
+    if not (out / RUN_CONFIG).is_file():
         raise FileNotFoundError(f"{out} is not a run directory (no config.json): nothing to resume")
-    data = json.loads((out / "config.json").read_text())
+    data = json.loads((out / RUN_CONFIG).read_text())
     return ExperimentConfig.from_record(data["config"]), int(data["seed"])

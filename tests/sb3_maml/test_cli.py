@@ -118,26 +118,37 @@ def test_evaluate_with_inner_lr_adapts_with_that_fixed_step_and_records_it(smoke
     assert not np.array_equal(after, np.asarray(finals["0.1"]["test"]["maml"]["returns"])[:, 1])  # another step
 
 
-def test_evaluate_with_train_env_records_both_splits_and_its_seeds_aggregate_into_a_study_that_compares(
+SMOKE_EVALUATION = ["--adaptation-steps", "3", "--episodes", "1", "--tasks", "5", "--max-episode-steps", "20"]
+"""``ml10-maml evaluate``'s options for the smoke configuration's final evaluation (CONFIGS["smoke"])."""
+
+
+def test_evaluate_with_train_env_records_the_training_split_as_reproduce_does(smoke_run: Path, tmp_path: Path) -> None:
+    argv = ["evaluate", str(smoke_run / "model.zip"), "--out", str(tmp_path / "e"), "--seed", "0", *SMOKE_EVALUATION]
+    assert main([*argv, "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
+    final = json.loads((tmp_path / "e" / "final_evaluation.json").read_text())
+    reproduced = json.loads((smoke_run / "final_evaluation.json").read_text())
+    assert final["train"] == reproduced["train"] and final["test"] == reproduced["test"]
+    assert final["model"]["iterations"] == 2 and final["model"]["run"]["seed"] == 0  # the run that trained it
+    assert final["model"]["run"]["config"]["preset"] == "paper"
+
+
+def test_evaluations_of_a_studys_models_with_a_step_of_their_own_aggregate_as_its_seeds_and_compare(
     smoke_study: Path, tmp_path: Path
 ) -> None:
     own_step = tmp_path / "own-step"
-    common = ["--adaptation-steps", "1", "--episodes", "1", "--tasks", "5", "--max-episode-steps", "10"]
-    for seed in (0, 1):  # the smoke study's two models, each with a step of its own, on both splits
+    for seed in (0, 1):
         model = smoke_study / f"seed-{seed}" / "model.zip"
-        argv = ["evaluate", str(model), "--out", str(own_step / f"seed-{seed}"), "--seed", str(seed), *common]
+        argv = ["evaluate", str(model), "--out", str(own_step / f"seed-{seed}"), "--seed", str(seed), *SMOKE_EVALUATION]
         assert main([*argv, "--inner-lr", "0.01", "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
-    final = json.loads((own_step / "seed-0" / "final_evaluation.json").read_text())
-    assert len(final["train"]["maml"]["returns"]) == 10 and len(final["test"]["maml"]["returns"]) == 5
-    assert sorted(final["train"]["maml"]["task_names"]) == sorted(ml10_gym.TRAIN_TASKS)  # each split, its own name
-    assert sorted(final["test"]["maml"]["task_names"]) == sorted(ml10_gym.TEST_TASKS)
     assert main(["study", "--aggregate", str(own_step)]) == 0
     study = json.loads((own_step / "study.json").read_text())
-    assert [run["seed"] for run in study["runs"]] == [0, 1] and sorted(study["splits"]) == ["test", "train"]
+    assert [(run["seed"], run["iterations"], run["inner_lr"]) for run in study["runs"]] == [(0, 2, 0.01), (1, 2, 0.01)]
+    assert sorted(study["splits"]) == ["test", "train"] and study["config"]["preset"] == "paper"
     out = tmp_path / "compared"
-    assert main(["compare", str(smoke_study), str(own_step), "--names", "fixed", "own", "--out", str(out)]) == 0
+    assert main(["compare", str(smoke_study), str(own_step), "--names", "its-step", "0.01", "--out", str(out)]) == 0
     comparison = json.loads((out / "comparison.json").read_text())
-    assert [comparison["splits"][split]["steps"] for split in ("train", "test")] == [[0, 1], [0, 1]]
+    assert sorted(comparison["splits"]) == ["test", "train"] and comparison["left_out"] == []
+    assert [s["iterations"] for s in comparison["studies"]] == [2, 2]
 
 
 @pytest.mark.parametrize(

@@ -236,6 +236,17 @@ def test_runs_of_other_configurations_are_refused_when_aggregated_together(tmp_p
         find_runs([tmp_path / "a", tmp_path / "b"])
 
 
+def test_runs_of_one_configuration_evaluated_otherwise_are_refused_and_unrecorded_settings_pass(tmp_path: Path) -> None:
+    for name, seed, protocol in (("a", 0, "ours"), ("b", 1, "metaworld_plus"), ("c", 2, None)):
+        final_path = write_run(tmp_path / name, seed) / "final_evaluation.json"
+        final = json.loads(final_path.read_text())
+        final_path.write_text(json.dumps({**final, "protocol": protocol} if protocol else final))
+    with pytest.raises(ValueError, match=r"final evaluations differ in protocol \('ours' in .*'metaworld_plus' in"):
+        find_runs([tmp_path / "a", tmp_path / "b"])
+    runs, _ = find_runs([tmp_path / "a", tmp_path / "c"])  # c predates the record: not a difference
+    assert len(runs) == 2
+
+
 def test_runs_started_before_a_configuration_field_existed_aggregate_with_later_ones_at_its_default(
     tmp_path: Path,
 ) -> None:

@@ -18,7 +18,7 @@ for lr in $SIZES; do
     --env ML10-test-v0 --train-env ML10-train-v0 --out $OUT/inner-lr-$lr
 done
 $PY - $OUT $SIZES <<'PY'
-import json, sys
+import json, os, sys
 import numpy as np
 out, sizes = sys.argv[1], sys.argv[2:]
 def score(size, split):  # mean success (%) over k = 1..3
@@ -28,6 +28,8 @@ scores = {size: {split: score(size, split) for split in ("train", "test")} for s
 chosen = max(sizes, key=lambda size: (scores[size]["train"], float(size)))
 choice = {"rule": "highest mean success over k=1..3 on the training tasks; ties: the larger size",
           "mean_success_k1_to_3_percent": scores, "chosen": chosen}
-json.dump(choice, open(f"{out}/chosen.json", "w"), indent=1)
+with open(f"{out}/chosen.json.tmp", "w") as f:  # the sweep's end marker: written whole or not at all
+    json.dump(choice, f, indent=1)
+os.replace(f"{out}/chosen.json.tmp", f"{out}/chosen.json")
 print(f"chosen on training tasks: {chosen} ({json.dumps(scores)})")
 PY

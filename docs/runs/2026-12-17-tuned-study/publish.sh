@@ -29,8 +29,9 @@ for study in tuned multitask; do
     echo "published $dest"
   done
 done
-for run in $OUT/control-step-size-seed*; do  # the control's evaluations with a step size of its own
-  [ -d $run ] || continue
+for run in $OUT/control-step-size-seed*; do  # the control's evaluations with a step size of its own, once the
+  # sweep is done (chosen.json): an interrupted one is finished by run_study.sh, not published
+  [ -f $run/chosen.json ] || continue
   dest=$HERE/$(basename $run)
   rm -rf $dest && cp -r $run $dest
   echo "published $dest"
@@ -51,6 +52,6 @@ for seed in $MULTITASK_SEEDS; do
   size=$($PY -c "import json, sys; print(json.load(open(sys.argv[1]))['chosen'])" $HERE/control-step-size-seed$seed/chosen.json)
   own+=($HERE/control-step-size-seed$seed/inner-lr-$size)
 done
-cli study --aggregate ${own[@]} --into $HERE/multitask-own-step-study
+cli study --aggregate "${own[@]}" --into $HERE/multitask-own-step-study
 cli compare $HERE/../2026-12-13-study-3-seeds $HERE/tuned-study $HERE/multitask-study $HERE/multitask-own-step-study \
   --names paper tuned multitask multitask-own-step --reference multitask --out $HERE/compared

@@ -142,9 +142,13 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
         ("--adaptation-steps", paper.final_adaptation_steps, "gradient steps"),
         ("--episodes", paper.eval_episodes, "episodes per task and step"),
         ("--tasks", paper.final_test_tasks, "held-out tasks"),
-        ("--train-tasks", paper.final_train_tasks, "training tasks, with --train-env"),
     ):
         evaluate.add_argument(flag, type=POSITIVE_INT, default=default, help=f"{what} (default {default}, the paper's)")
+    evaluate.add_argument(
+        "--train-tasks",
+        type=POSITIVE_INT,
+        help=f"training tasks, with --train-env (default {paper.final_train_tasks}, the paper's)",
+    )
     evaluate.add_argument(
         "--max-episode-steps",
         type=EPISODE_STEPS,
@@ -212,8 +216,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _evaluate(args: argparse.Namespace) -> None:
-    from sb3_maml.app.experiment import final_evaluation
+    from sb3_maml.app.experiment import evaluated_model, final_evaluation
     from sb3_maml.app.reporting.report import make_report
+
+    if args.train_tasks is not None and args.train_env is None:
+        raise ValueError("--train-tasks goes with --train-env (the training tasks' meta-env); give both or neither")
 
     model = saved_model(args.model, args.inner_lr)
     sampling_of(args).apply(model)
@@ -227,12 +234,13 @@ def _evaluate(args: argparse.Namespace) -> None:
         final_adaptation_steps=args.adaptation_steps,
         eval_episodes=args.episodes,
         final_test_tasks=args.tasks,
-        final_train_tasks=args.train_tasks,
+        final_train_tasks=args.train_tasks or CONFIGS["paper"].final_train_tasks,
         max_episode_steps=args.max_episode_steps,
         num_inner_steps=model.num_inner_steps,
         deterministic_eval=args.deterministic_eval,
         protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    final_evaluation(model, args.out, config, args.seed, include_train=args.train_env is not None)
+    record = evaluated_model(model, args.model)
+    final_evaluation(model, args.out, config, args.seed, args.train_env is not None, model_record=record)
     make_report(args.out)

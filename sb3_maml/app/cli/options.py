@@ -249,19 +249,26 @@ def no_video_option(parser: argparse.ArgumentParser) -> None:
 def check_env_fits(model: MAMLTRPO, env_id: str, flag: str) -> None:
     """Make the meta-env ``env_id`` (given as ``flag``) and check that ``model`` can act in it.
 
-    :raises ValueError: naming ``flag`` and ``env_id``, if no such env is registered (with Gymnasium's nearest id), or
-        if its observation or action space is not the model's.
+    :raises ValueError: naming ``flag`` and ``env_id``, if no such env is registered (with Gymnasium's nearest id
+        where it finds one), or if its observation or action space is not the model's.
+    :raises TypeError: if it is not a meta-env (:func:`ml10_gym.check_meta_env`).
     """
     import contextlib
 
     import gymnasium as gym
     from stable_baselines3.common.utils import check_for_correct_spaces
 
+    from ml10_gym import check_meta_env
+
     try:
         env = gym.make(env_id)
     except gym.error.Error as error:
         raise ValueError(f"{flag} {env_id}: {error}") from error
     with contextlib.closing(env):
+        try:
+            check_meta_env(env)
+        except TypeError as error:
+            raise TypeError(f"{flag} {env_id}: {error}") from error
         try:
             check_for_correct_spaces(env, model.observation_space, model.action_space)
         except ValueError as error:

@@ -165,7 +165,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         "config": logs.config.get("config", {}),
         "seed": logs.config.get("seed"),
         **provenance(),  # of the code writing this file; config.json has the run's start's and resumes'
-        "iterations": int(float(last["time/iterations"])) if last.get("time/iterations") else 0,
+        "iterations": logs.iterations,
         "env_steps": int(float(last["time/total_timesteps"])) if last.get("time/total_timesteps") else 0,
         "training_wall_clock_s": training_wall_clock(logs.progress),
         "figures": made,

@@ -16,7 +16,11 @@ from sb3_maml.maml_trpo.hyperparameters import reported_steps
 
 @dataclass
 class RunLogs:
-    """What a run directory holds; missing files are empty."""
+    """What a run directory holds; missing files are empty.
+
+    A directory written by ``ml10-maml evaluate`` has no config.json: its ``config`` is that of the run that trained
+    the evaluated model, as final_evaluation.json's ``model`` records it (empty if the model had no run directory).
+    """
 
     directory: Path
     config: dict[str, Any] = field(default_factory=dict)
@@ -38,6 +42,8 @@ class RunLogs:
             logs.history = json.loads((directory / "eval_history.json").read_text())
         if (directory / "final_evaluation.json").is_file():
             logs.final = json.loads((directory / "final_evaluation.json").read_text())
+        if not logs.config and (logs.final.get("model") or {}).get("run"):
+            logs.config = logs.final["model"]["run"]  # ml10-maml evaluate's: the run that trained the model
         if not (logs.progress or logs.history or logs.final):
             raise FileNotFoundError(
                 f"{directory} holds no progress.csv, eval_history.json or final_evaluation.json: nothing to plot"
@@ -61,6 +67,13 @@ class RunLogs:
         if not table or any(values.get(key) is None for values in table.values()):
             return None
         return {family: [float(v) for v in values[key]] for family, values in table.items()}
+
+    @property
+    def iterations(self) -> int:
+        """Meta-iterations trained: the last that progress.csv logged, or for ``ml10-maml evaluate``'s directory,
+        the evaluated model's (0 if neither is known)."""
+        last = self.progress[-1].get("time/iterations") if self.progress else None
+        return int(float(last)) if last else int((self.final.get("model") or {}).get("iterations") or 0)
 
     @property
     def inner_steps(self) -> int:

@@ -97,8 +97,14 @@ def run_seed(run: RunLogs) -> int | None:
     return None if seed is None else int(seed)
 
 
+EVALUATION_SETTINGS = ("deterministic", "protocol", "max_episode_steps", "benchmark_seed", "reward_function_version")
+"""What the runs' final evaluations (final_evaluation.json) must share to be aggregated: their configurations may
+agree while ``ml10-maml evaluate`` evaluated their models otherwise."""
+
+
 def check_one_configuration(runs: Sequence[RunLogs]) -> None:
-    """Refuse to aggregate runs of different configurations or of the same seed, naming the difference.
+    """Refuse to aggregate runs of different configurations, of differently evaluated models
+    (:data:`EVALUATION_SETTINGS`) or of the same seed, naming the difference.
 
     Each configuration is read as a resume reads it (:meth:`~sb3_maml.app.experiment.ExperimentConfig.from_record`),
     so a run started before a field existed has that field's default.
@@ -111,6 +117,13 @@ def check_one_configuration(runs: Sequence[RunLogs]) -> None:
         if any(v != values[0] for v in values):
             where = ", ".join(f"{v!r} in {run.directory}" for v, run in zip(values, runs, strict=True))
             raise ValueError(f"the runs differ in {key} ({where}); aggregate runs of one configuration only")
+    for key in EVALUATION_SETTINGS:  # what makes their success numbers comparable (None: not recorded then)
+        values = [run.final.get(key) for run in runs]
+        if len({v for v in values if v is not None}) > 1:
+            where = ", ".join(f"{v!r} in {run.directory}" for v, run in zip(values, runs, strict=True))
+            raise ValueError(
+                f"the runs' final evaluations differ in {key} ({where}); aggregate evaluations of one protocol only"
+            )
     seeds = [run_seed(run) for run in runs]
     repeated = sorted({s for s in seeds if s is not None and seeds.count(s) > 1})
     if repeated:
@@ -260,7 +273,8 @@ def aggregate(
             {
                 "directory": str(run.directory),
                 "seed": run_seed(run),
-                "iterations": int(float(run.progress[-1]["time/iterations"])) if run.progress else 0,
+                "iterations": run.iterations,
+                "inner_lr": run.final.get("inner_lr"),  # the fixed step it adapted with (None: learned sizes)
             }
             for run in runs
         ],

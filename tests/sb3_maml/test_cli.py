@@ -122,30 +122,24 @@ SMOKE_EVALUATION = ["--adaptation-steps", "3", "--episodes", "1", "--tasks", "5"
 """``ml10-maml evaluate``'s options for the smoke configuration's final evaluation (CONFIGS["smoke"])."""
 
 
-def test_evaluate_with_train_env_records_the_training_split_as_reproduce_does(smoke_run: Path, tmp_path: Path) -> None:
-    argv = ["evaluate", str(smoke_run / "model.zip"), "--out", str(tmp_path / "e"), "--seed", "0", *SMOKE_EVALUATION]
-    assert main([*argv, "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
-    final = json.loads((tmp_path / "e" / "final_evaluation.json").read_text())
-    reproduced = json.loads((smoke_run / "final_evaluation.json").read_text())
-    assert final["train"] == reproduced["train"] and final["test"] == reproduced["test"]
-    assert final["model"]["iterations"] == 2 and final["model"]["run"]["seed"] == 0  # the run that trained it
-    assert final["model"]["run"]["config"]["preset"] == "paper"
-
-
-def test_evaluations_of_a_studys_models_with_a_step_of_their_own_aggregate_as_its_seeds_and_compare(
+def test_evaluations_of_a_studys_models_with_train_env_aggregate_into_that_study_and_compare(
     smoke_study: Path, tmp_path: Path
 ) -> None:
-    own_step = tmp_path / "own-step"
-    for seed in (0, 1):
-        model = smoke_study / f"seed-{seed}" / "model.zip"
-        argv = ["evaluate", str(model), "--out", str(own_step / f"seed-{seed}"), "--seed", str(seed), *SMOKE_EVALUATION]
-        assert main([*argv, "--inner-lr", "0.01", "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
-    assert main(["study", "--aggregate", str(own_step)]) == 0
-    study = json.loads((own_step / "study.json").read_text())
-    assert [(run["seed"], run["iterations"], run["inner_lr"]) for run in study["runs"]] == [(0, 2, 0.01), (1, 2, 0.01)]
-    assert sorted(study["splits"]) == ["test", "train"] and study["config"]["preset"] == "paper"
+    evaluated = tmp_path / "evaluated"
+    for seed in (0, 1):  # each model with the run's own seed and the smoke configuration's evaluation
+        model, out = smoke_study / f"seed-{seed}" / "model.zip", evaluated / f"seed-{seed}"
+        argv = ["evaluate", str(model), "--out", str(out), "--seed", str(seed), *SMOKE_EVALUATION]
+        assert main([*argv, "--train-env", "ML10-train-v0", "--train-tasks", "10"]) == 0
+    final = json.loads((evaluated / "seed-1" / "final_evaluation.json").read_text())
+    reproduced = json.loads((smoke_study / "seed-1" / "final_evaluation.json").read_text())
+    assert final["train"] == reproduced["train"] and final["test"] == reproduced["test"]  # as reproduce records it
+    assert final["model"]["iterations"] == 2 and final["model"]["run"]["seed"] == 1  # the run that trained it
+    assert main(["study", "--aggregate", str(evaluated), "--bootstrap-reps", "200"]) == 0
+    study, original = (json.loads((d / "study.json").read_text()) for d in (evaluated, smoke_study))
+    assert study["splits"] == original["splits"] and study["config"] == original["config"]
+    assert [(run["seed"], run["iterations"], run["inner_lr"]) for run in study["runs"]] == [(0, 2, 0.1), (1, 2, 0.1)]
     out = tmp_path / "compared"
-    assert main(["compare", str(smoke_study), str(own_step), "--names", "its-step", "0.01", "--out", str(out)]) == 0
+    assert main(["compare", str(smoke_study), str(evaluated), "--names", "study", "evaluated", "--out", str(out)]) == 0
     comparison = json.loads((out / "comparison.json").read_text())
     assert sorted(comparison["splits"]) == ["test", "train"] and comparison["left_out"] == []
     assert [s["iterations"] for s in comparison["studies"]] == [2, 2]

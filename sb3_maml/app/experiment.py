@@ -366,7 +366,7 @@ def evaluated_model(model: MAMLTRPO, path: Path) -> dict[str, Any]:
     run = json.loads(beside.read_text()) if beside.is_file() else None
     return {
         "path": str(path),
-        "iterations": model.num_timesteps // model.steps_per_iteration,
+        "iterations": model.iterations_done,
         "run": None if run is None else {"config": run.get("config", {}), "seed": run.get("seed")},
     }
 

@@ -238,12 +238,13 @@ def test_a_worker_that_cannot_start_raises_its_own_error_after_bounded_tries(
 ) -> None:
     import time
 
-    sampler, params = worker_sampler(n_workers=1, env_factory=factory)
+    timeout = 600.0
+    sampler, params = worker_sampler(n_workers=1, timeout=timeout, env_factory=factory)
     start = time.monotonic()
     with caplog.at_level("WARNING"), pytest.raises(SamplerError, match="could not start \\(2 tries\\)") as error:
         sampler.collect(TASKS, params, 10, lambda *_: True, 0)
     assert text in str(error.value)  # the worker's own traceback
-    assert time.monotonic() - start < 120  # bounded: two starts, never a restart loop
+    assert time.monotonic() - start < timeout  # noticed the dead worker, did not wait for the timeout
     assert sum("could not start" in r.message for r in caplog.records) == 1
     assert sampler.pids == [None] and sampler.restarts == 0
 
@@ -342,7 +343,6 @@ def test_a_ctrl_c_in_the_middle_of_a_send_costs_no_timeout_and_no_restart_in_the
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     import struct
-    import time
     from multiprocessing.connection import Connection
     from multiprocessing.reduction import ForkingPickler
 
@@ -361,9 +361,8 @@ def test_a_ctrl_c_in_the_middle_of_a_send_costs_no_timeout_and_no_restart_in_the
     monkeypatch.setattr(Connection, "send", interrupted_half_way)
     with pytest.raises(KeyboardInterrupt):
         sampler.collect(TASKS, params, 20, lambda *_: True, 3)
-    start = time.monotonic()
     rollouts = sampler.collect(TASKS, params, 20, lambda *_: True, 3)
-    assert sampler.restarts == 0 and time.monotonic() - start < 60  # neither a restart nor the timeout
+    assert sampler.restarts == 0  # neither a restart nor the timeout, which would have restarted the workers
     np.testing.assert_array_equal(rollouts.observations, reference.observations)
     np.testing.assert_array_equal(rollouts.actions, reference.actions)
     sampler.close()

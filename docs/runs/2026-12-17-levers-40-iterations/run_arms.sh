@@ -8,6 +8,7 @@ PY=${PY:-/work/main/.venv/bin/python}
 OUT=${OUT:-$HOME/ml10-runs/cmp40}
 mkdir -p $OUT
 HERE=$(cd "$(dirname "$0")" && pwd)
+. $HERE/../continue_run.sh
 CLI=sb3_maml.cli; [ -d $CODE/sb3_maml/app ] && CLI=sb3_maml.app.cli  # where the CLI lives in that export
 # The arms were defined over the tuned preset of their day, the paper's configuration with baseline=linear. Since the
 # tuned preset learns its step sizes (2026-12-18), the fixed-size arms say so (the CLI's --fixed-inner-lr, from 3bdf838)
@@ -28,6 +29,22 @@ run() {  # name seed flags...
   fi
   echo "$(date -u +%T) done $dir rc=$?"
 }
+continue_to() {  # name seed source-name iterations: the source arm's run (here or published) continued in a copy to
+  # that many iterations, then finished as the studies' seeds are (`reproduce`: final evaluation of both splits)
+  local name=$1 seed=$2 src=$3 n=$4
+  local dir=$OUT/$name-seed$seed
+  if [ -f $dir/final_evaluation.json ] || [ -f $HERE/$name-seed$seed/final_evaluation.json ]; then
+    echo "skip $name-seed$seed (done)"; return
+  fi
+  if [ ! -d $dir ] && [ -d $HERE/partial/$name-seed$seed ]; then cp -r $HERE/partial/$name-seed$seed $dir; fi
+  if [ ! -d $dir ]; then
+    local from=$OUT/$src-seed$seed; [ -d $from ] || from=$HERE/$src-seed$seed
+    copy_for_continuing $from $dir || return
+  fi
+  echo "$(date -u +%T) continue $dir to $n iterations"
+  PYTHONPATH=$CODE $PY -m $CLI reproduce --resume $dir --iterations $n --no-progress-bar > $dir.resume-$(date +%s).log 2>&1
+  echo "$(date -u +%T) done $dir rc=$?"
+}
 # the two-seed pairs of the leading levers first, then what the tuned preset is chosen on, then the rest
 run learned-lr 1 --learn-inner-lr
 run no-adapt-log-std 1 --no-adapt-log-std
@@ -45,6 +62,10 @@ for S in 0 1; do
   run inner-lr-0.2 $S --inner-lr 0.2 $LINEAR
   run inner-lr-0.05 $S --inner-lr 0.05 $LINEAR
 done
+# the one-step arm with learned sizes (held-out 6.0% -> 21.3% after its step at 100-120 iterations) carried to the
+# studies' 300 iterations, one seed: whether one trained step reaches issue 21's targets at k=1, which the two-step
+# tuned preset, trained for two, reaches on seed 1 (25.0% held-out) and not on seed 0 (8.5%)
+continue_to learned-lr-300-iterations 0 learned-lr-120-iterations 300
 # the Fisher subsample's learning runs (issue 22)
 run fisher-5 0 --fisher-subsample 5 $LINEAR
 run fisher-5 1 --fisher-subsample 5 $LINEAR

@@ -15,6 +15,7 @@ OUT=${OUT:-$HOME/ml10-runs}
 CLI=sb3_maml.app.cli
 HERE=$(cd "$(dirname "$0")" && pwd)
 . $HERE/plan.sh
+. $HERE/../continue_run.sh
 # On a machine that does not have them, the seed runs of earlier sessions come back first: the finished ones from
 # their published copies beside this page (<study>-seed-<k>, kept as they are), the unfinished ones from their
 # newest checkpoint and logs, committed under partial/<study>/ at each stop (each then continues from it).
@@ -39,16 +40,7 @@ continued() {  # study-dir seed source-run: a copy of the source as the study's 
   # the report, as the study's own seeds end (a seed already at 300 iterations gets only those).
   local dest=$1/seed-$2 src=$3
   if [ ! -d $dest ]; then
-    [ -f $src/config.json ] || { echo "no run in $src: seed $2 starts afresh in the study"; return; }
-    mkdir -p $dest/checkpoints
-    cp $src/config.json $src/progress.csv $src/eval_history.json $dest/
-    cp $src/events.out.tfevents.* $dest/ 2>/dev/null
-    if ls $src/checkpoints/maml_*_iterations.zip > /dev/null 2>&1; then
-      cp $src/checkpoints/maml_*_iterations.zip $dest/checkpoints/
-    else  # a published run keeps its final model only: the same state as its last checkpoint
-      local n=$($PY -c "import json, sys; print(json.load(open(sys.argv[1]))['config']['iterations'])" $src/config.json)
-      cp $src/model.zip $dest/checkpoints/$(printf 'maml_%05d_iterations.zip' $n)
-    fi
+    copy_for_continuing $src $dest || { echo "seed $2 starts afresh in the study"; return; }
   fi
   [ -f $dest/final_evaluation.json ] && return  # finished (here, or restored from its published copy)
   cli reproduce --resume $dest --iterations 300 >> $dest.log 2>&1

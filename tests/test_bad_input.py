@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -39,6 +40,14 @@ def saved_point_nav_model(tmp: Path) -> Path:
 def saved_learned_sizes_model(tmp: Path) -> Path:
     path = tmp / "learned.zip"
     tiny(learn_inner_lr=True).save(path)
+    return path
+
+
+def saved_model_of_a_run_with_a_split(tmp: Path) -> Path:
+    """A saved model beside the config.json of a run that trained on one meta-env and held out another."""
+    path = saved_point_nav_model(tmp)
+    config = {"env": "MAML-PointNav-v0", "eval_env": "ML10-test-v0"}
+    (tmp / "config.json").write_text(json.dumps({"config": config, "seed": 0}))
     return path
 
 
@@ -112,6 +121,20 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         ),
         2,
         "--train-env ML10-trian-v0: .* doesn't exist. Did you mean: `ML10-train`",
+    ),
+    "evaluate-training-env-as-held-out": (
+        lambda tmp: main(
+            [
+                "evaluate",
+                str(saved_model_of_a_run_with_a_split(tmp)),
+                "--out",
+                str(tmp / "e"),
+                "--env",
+                "MAML-PointNav-v0",
+            ]
+        ),
+        2,
+        "--env MAML-PointNav-v0 is the meta-env this model was trained on .* --train-env MAML-PointNav-v0",
     ),
     "evaluate-train-tasks-alone": (
         lambda tmp: main(["evaluate", str(tmp / "m.zip"), "--out", str(tmp / "e"), "--train-tasks", "5"]),

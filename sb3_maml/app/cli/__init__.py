@@ -129,7 +129,10 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
     evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
     evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
     evaluate.add_argument(
-        "--env", default=paper.eval_env, help=f"held-out meta-env id (default {paper.eval_env}, the paper's)"
+        "--env",
+        default=paper.eval_env,
+        help=f"held-out meta-env id, recorded as the held-out split (default {paper.eval_env}, the paper's; the "
+        "meta-env the model's run trained on goes to --train-env)",
     )
     evaluate.add_argument(
         "--train-env",
@@ -223,6 +226,14 @@ def _evaluate(args: argparse.Namespace) -> None:
         raise ValueError("--train-tasks goes with --train-env (the training tasks' meta-env); give both or neither")
 
     model = saved_model(args.model, args.inner_lr)
+    record = evaluated_model(model, args.model)
+    trained = (record["run"] or {}).get("config", {})
+    if trained.get("env") not in (None, trained.get("eval_env")) and args.env == trained["env"]:
+        raise ValueError(
+            f"--env {args.env} is the meta-env this model was trained on (its run's config.json), and --env's tasks "
+            f"are recorded as the held-out split; adapt on training tasks with --train-env {args.env}, beside the "
+            f"held-out --env (its run held out {trained.get('eval_env')})"
+        )
     sampling_of(args).apply(model)
     for flag, env_id in (("--env", args.env), ("--train-env", args.train_env)):
         if env_id is not None:
@@ -241,6 +252,5 @@ def _evaluate(args: argparse.Namespace) -> None:
         protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
-    record = evaluated_model(model, args.model)
     final_evaluation(model, args.out, config, args.seed, args.train_env is not None, model_record=record)
     make_report(args.out)

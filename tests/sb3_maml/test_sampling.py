@@ -82,12 +82,14 @@ def test_local_sampler_waves_match_one_wide_vec_env() -> None:
     np.testing.assert_array_equal(wide.actions, waves.actions)
 
 
-def worker_sampler(n_workers: int = 2, timeout: float = 600.0, env_factory: Any = None) -> tuple[ProcessSampler, Any]:
+def worker_sampler(
+    n_workers: int = 2, timeout: float = 600.0, env_factory: Any = None, start_timeout: float = 300.0
+) -> tuple[ProcessSampler, Any]:
     policy = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY).policy
     names = adaptation.actor_parameter_names(policy)
     params = adaptation.batch_parameters(adaptation.actor_parameters(policy, names), 4)
     factory = env_factory or (lambda: gym.make("MAML-PointNav-v0", max_episode_steps=10))
-    return ProcessSampler(factory, policy, n_workers, timeout=timeout), params
+    return ProcessSampler(factory, policy, n_workers, timeout=timeout, start_timeout=start_timeout), params
 
 
 class DiesOnce(PointNavEnv):
@@ -238,13 +240,13 @@ def test_a_worker_that_cannot_start_raises_its_own_error_after_bounded_tries(
 ) -> None:
     import time
 
-    timeout = 600.0
-    sampler, params = worker_sampler(n_workers=1, timeout=timeout, env_factory=factory)
+    timeout = 600.0  # a wait for either timeout, once, would take this long
+    sampler, params = worker_sampler(n_workers=1, timeout=timeout, start_timeout=timeout, env_factory=factory)
     start = time.monotonic()
     with caplog.at_level("WARNING"), pytest.raises(SamplerError, match="could not start \\(2 tries\\)") as error:
         sampler.collect(TASKS, params, 10, lambda *_: True, 0)
     assert text in str(error.value)  # the worker's own traceback
-    assert time.monotonic() - start < timeout  # noticed the dead worker, did not wait for the timeout
+    assert time.monotonic() - start < timeout  # noticed the dead worker, did not wait for a timeout
     assert sum("could not start" in r.message for r in caplog.records) == 1
     assert sampler.pids == [None] and sampler.restarts == 0
 

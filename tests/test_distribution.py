@@ -136,6 +136,11 @@ def test_the_cpu_build_of_torch_is_one_make_variable_away_and_the_default_instal
         ("docs/runs/2026-12-13-baseline-comparison/linear-seed0/model.zip", True),
         ("docs/runs/2026-12-13-study-seed0/checkpoints/maml_00300_iterations.zip", False),
         ("docs/runs/2026-12-13-study-seed0/best_model.zip", False),
+        (
+            "docs/runs/2026-12-17-levers-40-iterations/partial/learned-lr-seed0/checkpoints/maml_00030_iterations.zip",
+            True,
+        ),
+        ("docs/runs/2026-12-17-tuned-study/partial/study-tuned/seed-2/checkpoints/maml_00020_iterations.zip", True),
         ("runs/a/model.zip", False),
         ("logs/maml_trpo/ML10-train-v0_1/ML10-train-v0.zip", False),
     ],

@@ -14,12 +14,17 @@ CLI=sb3_maml.cli; [ -d $CODE/sb3_maml/app ] && CLI=sb3_maml.app.cli  # where the
 # tuned preset learns its step sizes (2026-12-18), the fixed-size arms say so (the CLI's --fixed-inner-lr, from 3bdf838)
 # and give the one inner step: their configurations stay those of the arms already published.
 LINEAR="--fixed-inner-lr --num-inner-steps 1"
+done_or_restored() {  # arm file: true (saying so) if the arm's run, here or published beside this file, has written
+  # that file; otherwise an arm a previous session left unfinished (its newest checkpoint, committed under partial/)
+  # comes back into $OUT to resume from there
+  if [ -f $OUT/$1/$2 ] || [ -f $HERE/$1/$2 ]; then echo "skip $1 (done)"; return 0; fi
+  if [ ! -d $OUT/$1 ] && [ -d $HERE/partial/$1 ]; then cp -r $HERE/partial/$1 $OUT/$1; fi
+  return 1
+}
 run() {  # name seed flags...
   local name=$1 seed=$2; shift 2
   local dir=$OUT/$name-seed$seed
-  if [ -f $dir/model.zip ] || [ -f $HERE/$name-seed$seed/model.zip ]; then echo "skip $name-seed$seed (done)"; return; fi
-  # an arm a previous session left unfinished (its newest checkpoint, committed under partial/) resumes from there
-  if [ ! -d $dir ] && [ -d $HERE/partial/$name-seed$seed ]; then cp -r $HERE/partial/$name-seed$seed $dir; fi
+  done_or_restored $name-seed$seed model.zip && return
   if [ -d $dir ]; then
     echo "$(date -u +%T) resume $dir"
     PYTHONPATH=$CODE $PY -m $CLI train --resume $dir --no-progress-bar > $dir.resume-$(date +%s).log 2>&1
@@ -33,10 +38,7 @@ continue_to() {  # name seed source-name iterations: the source arm's run (here 
   # that many iterations, then finished as the studies' seeds are (`reproduce`: final evaluation of both splits)
   local name=$1 seed=$2 src=$3 n=$4
   local dir=$OUT/$name-seed$seed
-  if [ -f $dir/final_evaluation.json ] || [ -f $HERE/$name-seed$seed/final_evaluation.json ]; then
-    echo "skip $name-seed$seed (done)"; return
-  fi
-  if [ ! -d $dir ] && [ -d $HERE/partial/$name-seed$seed ]; then cp -r $HERE/partial/$name-seed$seed $dir; fi
+  done_or_restored $name-seed$seed final_evaluation.json && return
   if [ ! -d $dir ]; then
     local from=$OUT/$src-seed$seed; [ -d $from ] || from=$HERE/$src-seed$seed
     copy_for_continuing $from $dir || return

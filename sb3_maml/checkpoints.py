@@ -30,6 +30,9 @@ from stable_baselines3.common.logger import CSVOutputFormat, KVWriter, Logger, T
 
 logger = logging.getLogger(__name__)
 
+PROGRESS = "progress.csv"
+"""SB3's csv log of a run directory, one row per iteration (the file its ``configure(out, ["csv"])`` writes)."""
+
 CHECKPOINT_PATTERN = re.compile(r"maml_(\d+)_iterations\.zip$")
 
 LoadedT = TypeVar("LoadedT")
@@ -179,7 +182,7 @@ def run_logger(out: Path, iteration: int | None = None, purge_step: int = 0) -> 
         logger.info("tensorboard is not installed (pip install 'ml10-maml[plot]'): %s logs to progress.csv only", out)
     if iteration is None:
         return configure(str(out), ["csv", "tensorboard"] if tensorboard else ["csv"])
-    formats: list[KVWriter] = [ResumedCSVOutputFormat(str(out / "progress.csv"), iteration)]
+    formats: list[KVWriter] = [ResumedCSVOutputFormat(str(out / PROGRESS), iteration)]
     if tensorboard:
         formats.append(ResumedTensorBoardOutputFormat(str(out), purge_step=purge_step))
     return Logger(str(out), formats)

@@ -24,6 +24,7 @@ from ml10_gym.tasks import check_family
 from sb3_maml.app.provenance import provenance, record_resume
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.run_figures import lists_figures
+from sb3_maml.app.run_directory import CONFIG, EVAL_HISTORY, FINAL_EVALUATION, MODEL, RESULTS
 from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import IterationCheckpoint, MetaEvalCallback
 from sb3_maml.checkpoints import (
@@ -204,9 +205,6 @@ class Sampling:
         model.sampler_class, model.sampler_kwargs = kwargs["sampler_class"], kwargs["sampler_kwargs"] or {}
 
 
-RUN_CONFIG = "config.json"
-"""A run directory's configuration, seed, versions and resumes (written by :func:`train`)."""
-
 CONFIGS: dict[str, ExperimentConfig] = {
     "paper": ExperimentConfig(),
     # The same pipeline on a budget of a few minutes on 2 cores: every family, tiny episodes.
@@ -258,7 +256,7 @@ def train(
     if resume:
         check_extension(out, config)  # before any set-up
     env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
-    history_path = out / "eval_history.json"
+    history_path = out / EVAL_HISTORY
     if resume:
         checkpoint = newest_checkpoint(out / "checkpoints")
         model = MAMLTRPO.load(checkpoint, env=env)
@@ -266,12 +264,12 @@ def train(
         done = model.iterations_done
         history = truncated_history(history_path, done)
         model.set_logger(run_logger(out, iteration=done, purge_step=model.num_timesteps + 1))
-        record_resume(out / RUN_CONFIG, iterations=config.iterations)
+        record_resume(out / CONFIG, iterations=config.iterations)
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(
-            out / RUN_CONFIG,
+            out / CONFIG,
             {
                 "config": dataclasses.asdict(config),
                 "seed": seed,
@@ -305,7 +303,7 @@ def train(
     model.learn(
         total - model.num_timesteps, callback=callbacks, progress_bar=progress_bar, reset_num_timesteps=not resume
     )
-    save_atomically(model, out / "model.zip")
+    save_atomically(model, out / MODEL)
     return model
 
 
@@ -354,7 +352,7 @@ def final_evaluation(
         # report both splits alike.
         train_env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
         results["train"] = _maml_and_baseline(model, train_env, {**common, "n_tasks": config.final_train_tasks})
-    write_json_atomic(out / "final_evaluation.json", results)
+    write_json_atomic(out / FINAL_EVALUATION, results)
     return results
 
 
@@ -362,7 +360,7 @@ def evaluated_model(model: MAMLTRPO, path: Path) -> dict[str, Any]:
     """What ``ml10-maml evaluate`` records of the model saved at ``path``: the path, its meta-iterations, and the
     configuration and seed of the run that trained it (``run``: its config.json, if one lies beside the model;
     else ``None``), so that evaluations of a study's models aggregate as that study's seeds."""
-    beside = Path(path).parent / RUN_CONFIG
+    beside = Path(path).parent / CONFIG
     run = json.loads(beside.read_text()) if beside.is_file() else None
     return {
         "path": str(path),
@@ -403,7 +401,7 @@ def reproduce(
         adaptation_videos(model, out, config, seed)
     results = make_report(out)
     results["total_wall_clock_s"] = time.perf_counter() - start
-    write_json_atomic(out / "results.json", results)
+    write_json_atomic(out / RESULTS, results)
     logger.info("done in %.0f s; results in %s", results["total_wall_clock_s"], out / "results.md")
     return results
 
@@ -455,7 +453,7 @@ def check_extension(out: Path, config: ExperimentConfig) -> None:
             f"{out} has done {done} iterations (its newest checkpoint): --iterations {config.iterations} must be at "
             f"least {done}"
         )
-    if (out / "final_evaluation.json").exists():
+    if (out / FINAL_EVALUATION).exists():
         raise ValueError(
             f"{out} holds the final evaluation of its {started.iterations} iterations: continue a copy of the "
             f"directory without final_evaluation.json to {config.iterations} iterations, so that it is not left "
@@ -478,7 +476,7 @@ def load_run(out: Path) -> tuple[ExperimentConfig, int]:
 
     :raises FileNotFoundError: if ``out`` is not a run directory.
     """
-    if not (out / RUN_CONFIG).is_file():
+    if not (out / CONFIG).is_file():
         raise FileNotFoundError(f"{out} is not a run directory (no config.json): nothing to resume")
-    data = json.loads((out / RUN_CONFIG).read_text())
+    data = json.loads((out / CONFIG).read_text())
     return ExperimentConfig.from_record(data["config"]), int(data["seed"])

@@ -25,6 +25,7 @@ from typing import Any
 
 from sb3_maml.app.reporting.report import final_success
 from sb3_maml.app.reporting.run_logs import RunLogs
+from sb3_maml.app.run_directory import CONFIG, RESULTS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.maml_trpo import MAMLTRPO
 
@@ -151,10 +152,10 @@ def package(model: MAMLTRPO, run_dir: str | Path, repo_dir: str | Path, repo_id:
     results = hub_results(run) | {"iterations": model.iterations_done, "env_steps": model.num_timesteps}
     repo.mkdir(parents=True, exist_ok=True)
     model.save(repo / MODEL_FILE)
-    config = json.loads((run / "config.json").read_text()) if (run / "config.json").is_file() else {}
+    config = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
     config["ml10_maml_version"] = metadata.version("ml10-maml")
-    write_json_atomic(repo / "config.json", config)
-    write_json_atomic(repo / "results.json", results)
+    write_json_atomic(repo / CONFIG, config)
+    write_json_atomic(repo / RESULTS, results)
     videos = sorted((run / "videos").glob("*.mp4")) if (run / "videos").is_dir() else []
     for video in videos:
         (repo / "videos").mkdir(exist_ok=True)

@@ -36,6 +36,7 @@ from sb3_maml.app.experiment import ExperimentConfig, Sampling, config_differenc
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
+from sb3_maml.app.run_directory import CONFIG, RESULTS
 from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
 
 logger = logging.getLogger(__name__)
@@ -74,7 +75,7 @@ def check_seed_run(run: Path, config: ExperimentConfig, seed: int) -> None:
 
     :raises ValueError: naming each difference.
     """
-    if not (run / "config.json").is_file():
+    if not (run / CONFIG).is_file():
         return
     started, started_seed = load_run(run)
     differences = config_differences(started, config)
@@ -117,7 +118,7 @@ def run_sequentially(
     for job in jobs:
         if job.state == "finished":
             logger.info("seed %d: finished, kept (%s)", job.seed, job.directory)
-            if not (job.directory / "results.json").is_file():
+            if not (job.directory / RESULTS).is_file():
                 make_report(job.directory)
             continue
         if job.state == "new" and job.directory.exists():

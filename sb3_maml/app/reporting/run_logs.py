@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_maml.app.run_directory import CONFIG, EVAL_HISTORY, FINAL_EVALUATION, PROGRESS
 from sb3_maml.evaluation import AdaptationResult
 from sb3_maml.maml_trpo.hyperparameters import reported_steps
 
@@ -33,15 +34,15 @@ class RunLogs:
         if not directory.is_dir():
             raise FileNotFoundError(f"no run directory at {directory}")
         logs = cls(directory)
-        if (directory / "config.json").is_file():
-            logs.config = json.loads((directory / "config.json").read_text())
-        if (directory / "progress.csv").is_file():
-            with open(directory / "progress.csv", newline="") as f:
+        if (directory / CONFIG).is_file():
+            logs.config = json.loads((directory / CONFIG).read_text())
+        if (directory / PROGRESS).is_file():
+            with open(directory / PROGRESS, newline="") as f:
                 logs.progress = list(csv.DictReader(f))
-        if (directory / "eval_history.json").is_file():
-            logs.history = json.loads((directory / "eval_history.json").read_text())
-        if (directory / "final_evaluation.json").is_file():
-            logs.final = json.loads((directory / "final_evaluation.json").read_text())
+        if (directory / EVAL_HISTORY).is_file():
+            logs.history = json.loads((directory / EVAL_HISTORY).read_text())
+        if (directory / FINAL_EVALUATION).is_file():
+            logs.final = json.loads((directory / FINAL_EVALUATION).read_text())
         if not logs.config and (logs.final.get("model") or {}).get("run"):
             logs.config = logs.final["model"]["run"]  # ml10-maml evaluate's: the run that trained the model
         if not (logs.progress or logs.history or logs.final):

@@ -38,6 +38,7 @@ from sb3_maml.app.reporting.statistics import (
 )
 from sb3_maml.app.reporting.study_figures import STUDY_FIGURES, draw_figures
 from sb3_maml.app.reporting.study_markdown import SPLITS, WHO, study_markdown
+from sb3_maml.app.run_directory import CONFIG, FINAL_EVALUATION
 from sb3_maml.checkpoints import write_json_atomic
 
 __all__ = ["STUDY_FIGURES", "aggregate", "find_runs", "is_finished", "seed_directory", "study_markdown"]
@@ -54,7 +55,7 @@ def seed_directory(study: Path, seed: int) -> Path:
 
 def is_finished(run: Path) -> bool:
     """A run is finished once its final evaluation is written (training and evaluation are over)."""
-    return (run / "final_evaluation.json").is_file()
+    return (run / FINAL_EVALUATION).is_file()
 
 
 def find_runs(directories: Sequence[Path]) -> tuple[list[RunLogs], list[dict[str, str]]]:
@@ -76,7 +77,7 @@ def find_runs(directories: Sequence[Path]) -> tuple[list[RunLogs], list[dict[str
         for run in [path for _, path in seeds] or [directory]:
             if is_finished(run):
                 runs.append(RunLogs.read(run))
-            elif (run / "config.json").is_file():
+            elif (run / CONFIG).is_file():
                 skipped.append({"directory": str(run), "reason": "unfinished (no final_evaluation.json yet)"})
             else:
                 raise FileNotFoundError(

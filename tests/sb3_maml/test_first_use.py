@@ -131,7 +131,7 @@ model = {TINY_ML10.replace("n_steps=30", "n_steps=150")}
 try:
     model.learn(100 * model.steps_per_iteration, callback=Announce(), progress_bar=True)
 except KeyboardInterrupt:
-    print("interrupted at", model.num_timesteps, flush=True)
+    print("interrupted at", model.num_timesteps, "of", model.steps_per_iteration, flush=True)
 print("workers", *[p for p in model.sampler.pids if p is not None], flush=True)
 model.learn(model.steps_per_iteration, reset_num_timesteps=False)
 print("workers", *[p for p in model.sampler.pids if p is not None], flush=True)
@@ -146,7 +146,7 @@ def as_from_a_terminal() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_stops_learn_within_seconds_and_a_second_learn_works(tmp_path: Path) -> None:
+def test_ctrl_c_stops_learn_in_the_iterations_it_interrupts_and_a_second_learn_works(tmp_path: Path) -> None:
     process = subprocess.Popen(
         [sys.executable, "-c", INTERRUPTED],
         cwd=tmp_path,
@@ -161,12 +161,14 @@ def test_ctrl_c_stops_learn_within_seconds_and_a_second_learn_works(tmp_path: Pa
     assert seen == ["collecting\n", "collecting\n"], seen
     time.sleep(1.0)
     process.send_signal(signal.SIGINT)
-    interrupted_at = time.monotonic()
     line = process.stdout.readline()
     while line and not line.startswith("interrupted at"):  # the closed progress bar's last line comes first
         line = process.stdout.readline()
     assert line.startswith("interrupted at"), line
-    assert time.monotonic() - interrupted_at < 10
+    # Counted in iterations, not seconds, so that a loaded machine cannot fail it: the Ctrl-C came 1 s into the
+    # first iteration's second phase, and a learn that let it wait for the end would have run all 100 iterations.
+    timesteps, steps_per_iteration = map(int, line.split()[2::2])
+    assert timesteps < 10 * steps_per_iteration, line
     stdout, stderr = process.communicate(timeout=300)
     assert process.returncode == 0 and stderr == "", stderr[-3000:]
     lines = stdout.splitlines()

@@ -24,7 +24,16 @@ from ml10_gym.tasks import check_family
 from sb3_maml.app.provenance import provenance, record_resume
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.run_figures import lists_figures
-from sb3_maml.app.run_directory import CONFIG, EVAL_HISTORY, FINAL_EVALUATION, MODEL, RESULTS
+from sb3_maml.app.run_directory import (
+    CHECKPOINTS,
+    CONFIG,
+    EVAL_HISTORY,
+    FINAL_EVALUATION,
+    MODEL,
+    RESULTS,
+    RESULTS_MARKDOWN,
+    VIDEOS,
+)
 from sb3_maml.baselines import Baseline
 from sb3_maml.callbacks import IterationCheckpoint, MetaEvalCallback
 from sb3_maml.checkpoints import (
@@ -258,7 +267,7 @@ def train(
     env = gym.make(config.env, max_episode_steps=config.max_episode_steps)
     history_path = out / EVAL_HISTORY
     if resume:
-        checkpoint = newest_checkpoint(out / "checkpoints")
+        checkpoint = newest_checkpoint(out / CHECKPOINTS)
         model = MAMLTRPO.load(checkpoint, env=env)
         sampling.apply(model)
         done = model.iterations_done
@@ -297,7 +306,7 @@ def train(
     evaluations.best_success = max(
         (float(np.mean(np.asarray(h["result"]["success"])[:, -1])) for h in history), default=-1.0
     )
-    callbacks = CallbackList([evaluations, IterationCheckpoint(out / "checkpoints", every=config.checkpoint_freq)])
+    callbacks = CallbackList([evaluations, IterationCheckpoint(out / CHECKPOINTS, every=config.checkpoint_freq)])
     total = config.iterations * model.steps_per_iteration
     logger.info("training to %d iterations (%s env steps) in %s", config.iterations, f"{total:,}", out)
     model.learn(
@@ -402,7 +411,7 @@ def reproduce(
     results = make_report(out)
     results["total_wall_clock_s"] = time.perf_counter() - start
     write_json_atomic(out / RESULTS, results)
-    logger.info("done in %.0f s; results in %s", results["total_wall_clock_s"], out / "results.md")
+    logger.info("done in %.0f s; results in %s", results["total_wall_clock_s"], out / RESULTS_MARKDOWN)
     return results
 
 
@@ -419,7 +428,7 @@ def adaptation_videos(model: MAMLTRPO, out: Path, config: ExperimentConfig, seed
     try:
         videos = held_out_videos(
             model,
-            out / "videos",
+            out / VIDEOS,
             families=config.video_families,
             steps=config.reported_steps,
             seed=seed,
@@ -439,7 +448,7 @@ def check_extension(out: Path, config: ExperimentConfig) -> None:
     :raises FileNotFoundError: if ``out`` is not a run directory or has no checkpoint.
     """
     started, _ = load_run(out)
-    done = checkpoint_iterations(newest_checkpoint(out / "checkpoints"))
+    done = checkpoint_iterations(newest_checkpoint(out / CHECKPOINTS))
     others = config_differences(started, dataclasses.replace(config, iterations=started.iterations))
     if others:
         raise ValueError(

@@ -25,7 +25,7 @@ from typing import Any
 
 from sb3_maml.app.reporting.report import final_success
 from sb3_maml.app.reporting.run_logs import RunLogs
-from sb3_maml.app.run_directory import CONFIG, RESULTS
+from sb3_maml.app.run_directory import CONFIG, RESULTS, VIDEOS
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.maml_trpo import MAMLTRPO
 
@@ -156,10 +156,10 @@ def package(model: MAMLTRPO, run_dir: str | Path, repo_dir: str | Path, repo_id:
     config["ml10_maml_version"] = metadata.version("ml10-maml")
     write_json_atomic(repo / CONFIG, config)
     write_json_atomic(repo / RESULTS, results)
-    videos = sorted((run / "videos").glob("*.mp4")) if (run / "videos").is_dir() else []
+    videos = sorted((run / VIDEOS).glob("*.mp4")) if (run / VIDEOS).is_dir() else []
     for video in videos:
-        (repo / "videos").mkdir(exist_ok=True)
-        shutil.copyfile(video, repo / "videos" / video.name)
+        (repo / VIDEOS).mkdir(exist_ok=True)
+        shutil.copyfile(video, repo / VIDEOS / video.name)
     chosen = next((v for v in videos if v.stem == VIDEO_FAMILY), videos[0] if videos else None)
     if chosen is not None:
         shutil.copyfile(chosen, repo / VIDEO_FILE)

@@ -36,7 +36,7 @@ from sb3_maml.app.experiment import ExperimentConfig, Sampling, config_differenc
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
-from sb3_maml.app.run_directory import CONFIG, RESULTS
+from sb3_maml.app.run_directory import CHECKPOINTS, CONFIG, RESULTS
 from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
 
 logger = logging.getLogger(__name__)
@@ -59,7 +59,7 @@ Executor = Callable[[Sequence[SeedJob], ExperimentConfig, bool], None]
 
 
 def has_checkpoint(run: Path) -> bool:
-    directory = run / "checkpoints"
+    directory = run / CHECKPOINTS
     return directory.is_dir() and any(CHECKPOINT_PATTERN.search(p.name) for p in directory.iterdir())
 
 

@@ -27,7 +27,7 @@ from ml10_gym.tasks import TEST_TASKS, TRAIN_TASKS
 from sb3_maml.app.provenance import provenance
 from sb3_maml.app.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
 from sb3_maml.app.reporting.run_logs import RunLogs
-from sb3_maml.app.run_directory import RESULTS
+from sb3_maml.app.run_directory import RESULTS, RESULTS_MARKDOWN
 from sb3_maml.checkpoints import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
 
@@ -173,7 +173,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         "missing": missing,
     }
     write_json_atomic(directory / RESULTS, results)
-    (directory / "results.md").write_text(results_markdown(results))
+    (directory / RESULTS_MARKDOWN).write_text(results_markdown(results))
     return results
 
 

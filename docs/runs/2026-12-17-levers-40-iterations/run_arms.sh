@@ -64,12 +64,12 @@ for S in 0 1; do
   run inner-lr-0.2 $S --inner-lr 0.2 $LINEAR
   run inner-lr-0.05 $S --inner-lr 0.05 $LINEAR
 done
+# the Fisher subsample's learning runs (issue 22): 40 iterations each, so before the 180-iteration continuation below
+run fisher-5 0 --fisher-subsample 5 $LINEAR
+run fisher-5 1 --fisher-subsample 5 $LINEAR
 # the one-step arm with learned sizes (held-out 6.0% -> 21.3% after its step at 100-120 iterations) carried to the
 # studies' 300 iterations, one seed: whether one trained step reaches issue 21's targets at k=1, which the two-step
 # tuned preset, trained for two, reaches on seed 1 (25.0% held-out) and not on seed 0 (8.5%)
 continue_to learned-lr-300-iterations 0 learned-lr-120-iterations 300
-# the Fisher subsample's learning runs (issue 22)
-run fisher-5 0 --fisher-subsample 5 $LINEAR
-run fisher-5 1 --fisher-subsample 5 $LINEAR
 # the linear baseline alone (the tuned preset until 2026-12-18) to 120 iterations too, the reference of the two above
 ITERATIONS=120 run linear-120-iterations 0 $LINEAR

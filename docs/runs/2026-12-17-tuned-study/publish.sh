@@ -2,13 +2,17 @@
 # Publish every finished seed run of the studies beside this page (tuned-seed-<k>/, multitask-seed-<k>/: without
 # checkpoints or tensorboard files), and once every seed of plan.sh has finished, aggregate each study and put the
 # paper preset's study, the tuned one and the control (with MAML's step and with the step chosen for each of its seeds
-# by control_step_size.sh) side by side (compared/). Safe to run at any stop: unfinished seeds are left to
+# by control_step_size.sh) side by side (compared/; the tuned one against the own-step control alone in
+# compared-own-step/). Safe to run at any stop: unfinished seeds are left to
 # save_partial.sh, which runs this first.
 #   ./publish.sh        (reads ~/ml10-runs/study-tuned and ~/ml10-runs/study-multitask; OUT= to read elsewhere)
 set -eu
 PY=${PY:-/work/main/.venv/bin/python}
-OUT=${OUT:-$HOME/ml10-runs}
-HERE=$(cd "$(dirname "$0")" && pwd)
+OUT=$(realpath -m "${OUT:-$HOME/ml10-runs}")  # before the cd below
+# from the repository's root, with paths relative to it: the aggregates and the comparison record their runs'
+# directories as given, and committed pages must not carry one machine's checkout path
+cd "$(dirname "$0")/../../.."
+HERE=docs/runs/$(basename "$(dirname "$0")")
 . $HERE/plan.sh
 cli() { $PY -m sb3_maml.app.cli "$@"; }
 missing=""
@@ -53,5 +57,8 @@ for seed in $MULTITASK_SEEDS; do
   own+=($HERE/control-step-size-seed$seed/inner-lr-$size)
 done
 cli study --aggregate "${own[@]}" --into $HERE/multitask-own-step-study
-cli compare $HERE/../2026-12-13-study-3-seeds $HERE/tuned-study $HERE/multitask-study $HERE/multitask-own-step-study \
+cli compare docs/runs/2026-12-13-study-3-seeds $HERE/tuned-study $HERE/multitask-study $HERE/multitask-own-step-study \
   --names paper tuned multitask multitask-own-step --reference multitask --out $HERE/compared
+# the tuned preset against the control with its own step (the fairer control: MAML's step of 0.1 breaks it)
+cli compare $HERE/tuned-study $HERE/multitask-own-step-study --names tuned multitask-own-step \
+  --reference multitask-own-step --out $HERE/compared-own-step

@@ -11,8 +11,9 @@ PY=${PY:-/work/main/.venv/bin/python}
 OUT=$(realpath -m "${OUT:-$HOME/ml10-runs}")  # before the cd below
 # from the repository's root, with paths relative to it: the aggregates and the comparison record their runs'
 # directories as given, and committed pages must not carry one machine's checkout path
-cd "$(dirname "$0")/../../.."
-HERE=docs/runs/$(basename "$(dirname "$0")")
+SELF=$(cd "$(dirname "$0")" && pwd)  # this page's folder, whichever way the script was called
+cd "$SELF/../../.."
+HERE=docs/runs/$(basename "$SELF")
 . $HERE/plan.sh
 cli() { $PY -m sb3_maml.app.cli "$@"; }
 missing=""

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Stops a run script of docs/runs/ (run_study.sh, run_arms.sh) and everything it started once RUN_DIR holds its
 # checkpoint of iteration N (checkpoints come every 10 iterations), so that a session ends on a checkpoint and
-# loses no iterations; then save the unfinished runs (the study's save_partial.sh) for the next machine.
+# loses no iterations; then save the unfinished runs for the next machine (the study's save_partial.sh, the levers'
+# save_arms.sh).
 #   setsid nohup docs/runs/stop_after.sh ~/ml10-runs/study-tuned/seed-2 250 > ~/ml10-runs/stop.log 2>&1 &
 # If RUN_DIR finishes before iteration N (its final_evaluation.json), the runner is left to go on.
 set -u

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Issue 21 section 4: the lever arms at 40 iterations, one after another; re-running resumes or skips.
-#   CODE=<a git archive export of the code> ./run_arms.sh   (runs in ~/ml10-runs/cmp40; copy finished arms here)
+#   CODE=<a git archive export of the code> ./run_arms.sh   (runs in ~/ml10-runs/cmp40; ./save_arms.sh publishes the
+#   finished arms here and saves the unfinished ones under partial/)
 # The frozen export keeps later edits away from the running processes. Arms finished so far sit beside this file.
 set -u
 CODE=${CODE:?export the code first: git archive HEAD | tar -x -C DIR, then CODE=DIR}

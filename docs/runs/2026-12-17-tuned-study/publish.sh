@@ -15,6 +15,7 @@ SELF=$(cd "$(dirname "$0")" && pwd)  # this page's folder, whichever way the scr
 cd "$SELF/../../.."
 HERE=docs/runs/$(basename "$SELF")
 . $HERE/plan.sh
+. $HERE/../continue_run.sh
 cli() { $PY -m sb3_maml.app.cli "$@"; }
 missing=""
 for study in tuned multitask; do
@@ -25,13 +26,8 @@ for study in tuned multitask; do
       [ -f $dest/final_evaluation.json ] || missing="$missing $study-seed-$seed"
       continue
     fi
-    rm -rf $dest && mkdir -p $dest
-    for entry in $run/*; do
-      case $(basename $entry) in checkpoints|events.out.tfevents.*) continue ;; esac
-      cp -r $entry $dest/
-    done
+    publish_run $run $dest
     rm -rf $HERE/partial/study-$study/seed-$seed  # its checkpoint is no longer needed to continue it
-    echo "published $dest"
   done
 done
 for run in $OUT/control-step-size-seed*; do  # the control's evaluations with a step size of its own, once the

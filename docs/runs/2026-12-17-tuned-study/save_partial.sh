@@ -6,18 +6,12 @@
 set -u
 OUT=${OUT:-$HOME/ml10-runs}
 HERE=$(cd "$(dirname "$0")" && pwd)
+. $HERE/../continue_run.sh
 $HERE/publish.sh
 for run in $OUT/study-*/seed-*; do
   [ -d $run/checkpoints ] || continue
   [ -f $run/final_evaluation.json ] && continue
   study=$(basename $(dirname $run)) seed=$(basename $run)
-  newest=$(ls $run/checkpoints/maml_*_iterations.zip 2>/dev/null | sort | tail -1)
-  [ -n "$newest" ] || continue
-  dest=$HERE/partial/$study/$seed
-  rm -rf $dest && mkdir -p $dest/checkpoints
-  cp $run/config.json $run/progress.csv $run/eval_history.json $dest/
-  cp $newest $dest/checkpoints/
-  cp $run/events.out.tfevents.* $dest/ 2>/dev/null  # tensorboard logs (SB3 writes a new file per resume)
+  save_newest $run $HERE/partial/$study/$seed || continue
   [ -f $OUT/$study/study_config.json ] && cp $OUT/$study/study_config.json $HERE/partial/$study/
-  echo "saved $dest ($(basename $newest))"
 done

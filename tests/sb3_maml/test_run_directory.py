@@ -86,6 +86,26 @@ def test_a_resume_with_other_versions_warns_and_records_them_beside_the_start(
     assert resumed["config"] == config["config"] and resumed["seed"] == config["seed"]
 
 
+def test_a_run_records_its_machine_and_a_resume_on_another_cpu_kind_warns(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    train(tmp_path, POINT_NAV, progress_bar=False, sampling=Sampling(n_workers=1))
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["machine"] == provenance.machine()
+    config["config"]["iterations"] = 2  # as if the run had been stopped after its first iteration
+    config["machine"] = {
+        "cpu": "Some Other CPU",
+        "kernels": "AVX512" if config["machine"]["kernels"] != "AVX512" else "AVX2",
+    }
+    (tmp_path / "config.json").write_text(json.dumps(config))
+    with caplog.at_level(logging.WARNING):
+        assert main(["train", "--resume", str(tmp_path), "--no-progress-bar", "--n-workers", "1"]) == 0
+    assert f"machine Some Other CPU ({config['machine']['kernels']} kernels) -> " in caplog.text
+    resumed = json.loads((tmp_path / "config.json").read_text())
+    assert resumed["machine"] == config["machine"]  # the start's record is kept
+    assert resumed["resumes"][0]["machine"] == provenance.machine()
+
+
 def test_without_tensorboard_a_run_and_its_resume_log_to_progress_csv_alone(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:

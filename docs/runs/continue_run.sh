@@ -1,4 +1,4 @@
-# Sourced by the run scripts of docs/runs/. Two ways of carrying a run to another directory:
+# Sourced by the run scripts of docs/runs/. Three ways of carrying a run to another directory:
 # - copy_for_continuing SRC DEST copies the run in SRC into DEST (its config, logs and checkpoints; for a published
 #   run, which keeps its final model only, that model.zip as the checkpoint of its last iteration: the same state), so
 #   that `ml10-maml train|reproduce --resume DEST --iterations N` continues it to N iterations in DEST and SRC stays as

@@ -11,7 +11,7 @@ OUT=${OUT:-$HOME/ml10-runs/cmp40}
 HERE=$(cd "$(dirname "$0")" && pwd)
 . $HERE/../continue_run.sh
 for run in $OUT/*-seed[0-9]*/; do
-  run=${run%/} arm=$(basename ${run%/})
+  run=${run%/} arm=$(basename $run)
   [ -d $HERE/$arm ] && continue  # published
   finished=no
   if [ -f $run/model.zip ]; then

@@ -312,6 +312,20 @@ def inner_loss(
     return policy_gradient_loss(actions_log_prob(policy, batched_params, outputs, actions), advantages, objective)
 
 
+def inner_gradients(
+    policy: ActorCriticPolicy, batched_params: Params, data: StepData, objective: InnerObjective = "reinforce"
+) -> tuple[Params, th.Tensor]:
+    """Each task's gradient (T, ...) of its :func:`inner_loss` on ``data``, and those losses (T,). Each task's loss
+    depends only on its own slice, so the gradient of their sum gives every task's gradient in one pass."""
+
+    def total_loss(params: Params) -> tuple[th.Tensor, th.Tensor]:
+        losses = inner_loss(policy, params, data.observations, data.actions, data.advantages, objective)
+        return losses.sum(), losses
+
+    gradients, (_, losses) = grad_and_value(total_loss, has_aux=True)(dict(batched_params))
+    return gradients, losses
+
+
 class StepData(Protocol):
     """The data of one inner step, task-major: (T, N, ...) observations and actions, (T, N) advantages
     (constants). :class:`sb3_maml.advantages.PhaseBatch` is one."""
@@ -331,14 +345,14 @@ def adapt_parameters(
     log_step_sizes: th.Tensor | None = None,
     first_step: int = 0,
     objective: InnerObjective = "reinforce",
+    gradient_offsets: Sequence[Params] | None = None,
 ) -> tuple[Params, list[th.Tensor]]:
     """One vanilla policy-gradient step per task and entry of ``steps``, all tasks at once:
     ``theta' = theta - alpha * grad inner_loss(theta)``, with ``alpha = inner_lr``, or with learned step sizes.
 
     A pure function of ``batched_params`` (and of ``log_step_sizes``): differentiable through the gradient too when
     ``second_order`` (MAML), or with the gradient held constant (first-order MAML, whose Jacobian is the identity),
-    under ``torch.func`` transforms and ordinary autograd alike. Each task's loss depends only on its own slice, so
-    the gradient of their sum gives every task's gradient in one pass.
+    under ``torch.func`` transforms and ordinary autograd alike. The tasks' gradients come from :func:`inner_gradients`.
 
     :param batched_params: (T, ...) parameters, one set per task.
     :param steps: the data of each step, collected with the parameters that step starts from.
@@ -348,17 +362,20 @@ def adapt_parameters(
         parameter (:func:`stepped_names`); steps past the last row use it. None: ``inner_lr`` for every step.
     :param first_step: the index of ``steps[0]`` among the inner steps (which row of ``log_step_sizes`` it uses).
     :param objective: the inner loss (:data:`INNER_OBJECTIVES`): the same step, other second derivatives.
+    :param gradient_offsets: per step, constants (T, ...) added to the stepped parameters' gradients: the step
+        then moves as a gradient on other data would while its derivatives are those of ``steps`` (the subsampled
+        curvature of :func:`sb3_maml.maml_trpo.fisher.curvature_offsets`). None: nothing added.
     :return: the adapted (T, ...) parameters and each step's per-task losses before it (T,).
     """
-
-    def total_loss(params: Params, data: StepData) -> tuple[th.Tensor, th.Tensor]:
-        losses = inner_loss(policy, params, data.observations, data.actions, data.advantages, objective)
-        return losses.sum(), losses
 
     params, losses = dict(batched_params), []
     stepped = stepped_names(params, adapt)
     for index, data in enumerate(steps):
-        gradients, (_, step_losses) = grad_and_value(total_loss, has_aux=True)(params, data)
+        gradients, step_losses = inner_gradients(policy, params, data, objective)
+        if gradient_offsets is not None:
+            gradients = {
+                name: g + gradient_offsets[index][name] if name in stepped else g for name, g in gradients.items()
+            }
         if log_step_sizes is None:
             sizes: dict[str, float | th.Tensor] = dict.fromkeys(stepped, inner_lr)
         else:

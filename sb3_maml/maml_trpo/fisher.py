@@ -47,6 +47,9 @@ class AdaptedOutputs:
 
     :param step_size_name: with learned inner step sizes, the entry of ``names`` that holds their logarithms
         (``(S, P)``, see :func:`~sb3_maml.adaptation.adapt_parameters`); they are meta-parameters like the others.
+    :param gradient_offsets: per inner step, constants added to its gradients (:func:`curvature_offsets`): with
+        ``inner`` a subsample, the outputs at ``theta_old`` are then the full data's and their derivatives the
+        subsample's.
     """
 
     def __init__(
@@ -61,9 +64,10 @@ class AdaptedOutputs:
         second_order: bool,
         step_size_name: str | None = None,
         objective: adaptation.InnerObjective = "reinforce",
+        gradient_offsets: Sequence[adaptation.Params] | None = None,
     ) -> None:
         self.policy, self.names, self.like = policy, list(names), list(like)
-        self.objective = objective
+        self.objective, self.gradient_offsets = objective, gradient_offsets
         self.step_size_name = step_size_name
         self.adapted_names = set(adapted_names)
         self.inner, self.post_observations = list(inner), post_observations
@@ -83,6 +87,7 @@ class AdaptedOutputs:
             self.adapted_names,
             log_step_sizes,
             objective=self.objective,
+            gradient_offsets=self.gradient_offsets,
         )
         outputs = adaptation.actor_outputs(self.policy, batched, self.post_observations)
         log_std = batched["log_std"] if self.gaussian else th.zeros(n_tasks, 0, device=theta.device)
@@ -120,6 +125,9 @@ class TangentMap:
         self._data = [adapted_outputs.post_observations] + [
             t for step in adapted_outputs.inner for t in (step.observations, step.actions, step.advantages)
         ]
+        offsets = adapted_outputs.gradient_offsets or []
+        self._offset_names = [list(step) for step in offsets]
+        self._data += [step[name] for step in offsets for name in step]
 
     def _key(self, theta: th.Tensor) -> tuple:
         a = self.adapted_outputs
@@ -131,6 +139,7 @@ class TangentMap:
             a.second_order,
             a.step_size_name,
             a.objective,
+            tuple(map(tuple, self._offset_names)),
             adaptation.actor_structure(a.policy),
             tuple((tuple(t.shape), t.dtype, t.device) for t in tensors),
         )
@@ -148,8 +157,12 @@ class TangentMap:
     def _pure(self, theta: th.Tensor, vector: th.Tensor, *data: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """The tangent as a function of its inputs only: the same problem on the given data tensors."""
         a = self.adapted_outputs
-        post, rest = data[0], data[1:]
+        post, rest = data[0], list(data[1 : 1 + 3 * len(a.inner)])
         inner = [adaptation.InnerData(*rest[i : i + 3]) for i in range(0, len(rest), 3)]
+        values = iter(data[1 + 3 * len(a.inner) :])
+        offsets = (
+            [{name: next(values) for name in names} for names in self._offset_names] if a.gradient_offsets else None
+        )
         same = AdaptedOutputs(
             a.policy,
             a.names,
@@ -161,8 +174,52 @@ class TangentMap:
             a.second_order,
             a.step_size_name,
             a.objective,
+            offsets,
         )
         return jvp(same, (theta,), (vector,))[1]
+
+
+def subsample(steps: Sequence[adaptation.StepData], every: int) -> list[adaptation.InnerData]:
+    """Every ``every``-th sample of each task in each step (along the samples' axis, N)."""
+    return [
+        adaptation.InnerData(s.observations[:, ::every], s.actions[:, ::every], s.advantages[:, ::every]) for s in steps
+    ]
+
+
+def curvature_offsets(
+    adapted_outputs: AdaptedOutputs, theta: th.Tensor, full: Sequence[adaptation.StepData]
+) -> list[adaptation.Params]:
+    """Per inner step, the full data's gradient minus ``adapted_outputs.inner``'s (a subsample of ``full``), along
+    the exact adaptation of ``theta`` (constants, (T, ...) per stepped tensor).
+
+    With them as ``gradient_offsets``, an :class:`AdaptedOutputs` on the subsample adapts ``theta`` exactly as on
+    the full data (up to rounding), while its Jacobian takes the inner Hessians on the subsample only: the
+    Fisher-vector products through the adaptation get as much cheaper as the subsample is smaller, at the exact
+    linearisation point. The surrogate's gradient and the line search keep the full data.
+    """
+    a = adapted_outputs
+    params = dict(zip(a.names, unflatten(theta.detach(), a.like), strict=True))
+    log_step_sizes = params.pop(a.step_size_name) if a.step_size_name is not None else None
+    batched = adaptation.batch_parameters(params, a.post_observations.shape[0])
+    stepped = adaptation.stepped_names(batched, a.adapted_names)
+    offsets = []
+    for index, (whole, part) in enumerate(zip(full, a.inner, strict=True)):
+        on_whole, _ = adaptation.inner_gradients(a.policy, batched, whole, a.objective)
+        on_part, _ = adaptation.inner_gradients(a.policy, batched, part, a.objective)
+        offsets.append({name: (on_whole[name] - on_part[name]).detach() for name in stepped})
+        batched, _ = adaptation.adapt_parameters(  # the step the offsets give, as the products will take it
+            a.policy,
+            batched,
+            [part],
+            a.inner_lr,
+            a.second_order,
+            a.adapted_names,
+            log_step_sizes,
+            index,
+            a.objective,
+            offsets[-1:],
+        )
+    return offsets
 
 
 class Linearization:

@@ -68,9 +68,10 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
     :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
     :param cg_max_steps: conjugate-gradient iterations.
     :param cg_damping: damping added to the Fisher-vector products.
-    :param fisher_subsample: compute the Fisher-vector products on every k-th post-adaptation sample of each task
-        (OpenAI Baselines' TRPO uses every 5th); the gradient and the line search keep every sample. 1 (the paper's)
-        uses them all.
+    :param fisher_subsample: compute the Fisher-vector products on every k-th sample of each task in every phase,
+        the inner steps' Hessians included, at the adapted parameters of all samples
+        (:func:`~sb3_maml.maml_trpo.fisher.curvature_offsets`; OpenAI Baselines' TRPO uses every 5th); the gradient
+        and the line search keep every sample. 1 (the paper's) uses them all.
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
     :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"`` or

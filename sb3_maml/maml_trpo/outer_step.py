@@ -74,7 +74,9 @@ def trpo_outer_step(
     :param log_step_sizes: learned inner step sizes (:func:`~sb3_maml.adaptation.adapt_parameters`), or None for
         ``inner_lr``.
     :param fisher_subsample: the Fisher-vector products (and the trust region's curvature along the direction) on
-        every k-th post-adaptation sample of each task; the gradient and the line search on all of them.
+        every k-th sample of each task in every phase, the inner steps' Hessians included, at the adapted parameters
+        of the full data (:func:`~sb3_maml.maml_trpo.fisher.curvature_offsets`); the gradient and the line search on
+        all of them.
     :param inner_objective: the inner loss differentiated through (:data:`~sb3_maml.adaptation.INNER_OBJECTIVES`).
     :param inequality_coef: the weight of TAML's inequality penalty on the pre-update data (``phases[0]``, which
         must then be a :class:`~sb3_maml.advantages.PhaseBatch`, for its episode returns); 0 leaves it out.
@@ -89,18 +91,25 @@ def trpo_outer_step(
     weights = task_return_weights(phases[0].rollouts.episode_returns) if inequality_coef else None
 
     def linearize(every: int = 1) -> tuple[fisher.AdaptedOutputs, fisher.Linearization]:
-        adapted_outputs = fisher.AdaptedOutputs(
-            policy,
-            names,
-            actor_params,
-            adapted_names,
-            inner,
-            post.observations if every == 1 else post.observations[:, ::every],
-            inner_lr,
-            second_order,
-            STEP_SIZE_NAME if log_step_sizes is not None else None,
-            inner_objective,
-        )
+        def outputs(steps: list[adaptation.StepData], offsets: list[adaptation.Params] | None) -> fisher.AdaptedOutputs:
+            return fisher.AdaptedOutputs(
+                policy,
+                names,
+                actor_params,
+                adapted_names,
+                steps,
+                post.observations[:, ::every],
+                inner_lr,
+                second_order,
+                STEP_SIZE_NAME if log_step_sizes is not None else None,
+                inner_objective,
+                offsets,
+            )
+
+        adapted_outputs = outputs(inner, None)
+        if every > 1:  # the Fisher's: every k-th sample of each phase, at the full data's adapted parameters
+            part = outputs(list(fisher.subsample(inner, every)), None)
+            adapted_outputs = outputs(part.inner, fisher.curvature_offsets(part, theta_old, inner))
         return adapted_outputs, fisher.Linearization(adapted_outputs, theta_old)  # one forward, reused by every product
 
     adapted_outputs, linear = linearize()

@@ -48,6 +48,64 @@ def test_matches_the_double_backward_hessian(
         th.testing.assert_close(fast(v), reference(v), rtol=1e-9, atol=1e-12)
 
 
+def subsampled_outputs(policy, names, like, inner, post_obs, theta, every, objective="reinforce", sizes=None):  # type: ignore[no-untyped-def]
+    step_size_name = None if sizes is None else "sizes"
+    names, like = (names, like) if sizes is None else ([*names, "sizes"], [*like, sizes])
+    theta = theta if sizes is None else th.cat([theta, sizes.flatten()])
+    args = (policy, names, like, names, fisher.subsample(inner, every), post_obs[:, ::every], 0.4, True, step_size_name)
+    part = fisher.AdaptedOutputs(*args, objective)
+    offsets = fisher.curvature_offsets(part, theta, inner)
+    return fisher.AdaptedOutputs(*args, objective, offsets), theta
+
+
+@pytest.mark.parametrize("objective", adaptation.INNER_OBJECTIVES)
+@pytest.mark.parametrize("n_inner, learned_sizes", [(1, False), (2, False), (2, True)])
+def test_the_subsampled_curvature_keeps_the_full_datas_adapted_outputs(
+    n_inner: int, learned_sizes: bool, objective: adaptation.InnerObjective
+) -> None:
+    policy, names, like, inner, post_obs, theta = setup_problem(gym.spaces.Box(-1, 1, (2,)), n_inner)
+    sizes = th.log(th.tensor([[0.3, 0.5, 0.2, 0.4, 0.6, 0.1, 0.7]], dtype=th.float64)).repeat(n_inner, 1)
+    sizes = sizes if learned_sizes else None
+    subsampled, theta = subsampled_outputs(policy, names, like, inner, post_obs, theta, 2, objective, sizes)
+    step_size_name = None if sizes is None else "sizes"
+    full_names, full_like = (names, like) if sizes is None else ([*names, "sizes"], [*like, sizes])
+    exact = fisher.AdaptedOutputs(
+        policy, full_names, full_like, names, inner, post_obs[:, ::2], 0.4, True, step_size_name, objective
+    )
+    for ours, theirs in zip(subsampled(theta), exact(theta), strict=True):
+        th.testing.assert_close(ours, theirs, rtol=1e-12, atol=1e-12)
+    plain = fisher.AdaptedOutputs(
+        policy, full_names, full_like, names, fisher.subsample(inner, 2), post_obs[:, ::2], 0.4, True, step_size_name
+    )
+    assert not th.allclose(plain(theta)[0], exact(theta)[0])  # the offsets are what keeps them
+
+
+def test_the_subsampled_curvature_takes_the_inner_hessian_on_the_subsample_only() -> None:
+    """One step: the tangent is the post-adaptation Jacobian at the full data's adapted parameters applied to the
+    adaptation's tangent on every other sample, ``J_post(theta'_full) (I - alpha H_sub) v``."""
+    policy, names, like, inner, post_obs, theta = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1)
+    subsampled, _ = subsampled_outputs(policy, names, like, inner, post_obs, theta, 2)
+    half = fisher.subsample(inner, 2)
+
+    def adapted(data: list, flat: th.Tensor) -> th.Tensor:
+        params = adaptation.batch_parameters(dict(zip(names, trust_region.unflatten(flat, like), strict=True)), 3)
+        batched, _ = adaptation.adapt_parameters(policy, params, data, 0.4)
+        return trust_region.flatten([batched[n] for n in names])
+
+    def post_outputs(adapted_flat: th.Tensor) -> th.Tensor:
+        shapes = [th.empty(3, *p.shape, dtype=p.dtype) for p in like]
+        batched = dict(zip(names, trust_region.unflatten(adapted_flat, shapes), strict=True))
+        return adaptation.actor_outputs(policy, batched, post_obs[:, ::2])
+
+    v = th.randn(theta.shape, generator=th.Generator().manual_seed(3), dtype=th.float64)
+    _, adapted_tangent = th.func.jvp(lambda flat: adapted(half, flat), (theta,), (v,))
+    _, expected = th.func.jvp(post_outputs, (adapted(inner, theta),), (adapted_tangent,))
+    _, (tangent, _) = th.func.jvp(subsampled, (theta,), (v,))
+    th.testing.assert_close(tangent, expected, rtol=1e-10, atol=1e-12)
+    _, exact_tangent = th.func.jvp(lambda flat: post_outputs(adapted(inner, flat)), (theta,), (v,))
+    assert not th.allclose(tangent, exact_tangent)  # the full data's Hessian is another
+
+
 def test_log_probs_match_sb3() -> None:
     policy, names, like, inner, _, _ = setup_problem(gym.spaces.Box(-1, 1, (2,)), 1)
     params = adaptation.batch_parameters(dict(zip(names, like, strict=True)), 3)

@@ -26,6 +26,10 @@ A change that alters the numbers on purpose updates these digests in its own com
   nothing); every MKL call runs with ``CNR:COMPATIBLE`` (``MKL_VERBOSE``). The same runs with this AMD EPYC's own
   kernels end with the digests issue 20 reports for that kind of machine (``python -m
   benchmarks.portable_numerics`` prints both).
+- the fisher-subsample case re-pinned (issue 38, from ``f5f34ebf3986c873``): ``fisher_subsample=k`` now takes
+  every k-th sample of the inner steps too (their Hessians in the Fisher's Jacobian), at the full data's adapted
+  parameters (``fisher.curvature_offsets``); before, only the post-adaptation samples were subsampled. Every
+  other case kept its digest.
 
 The digests hold for CPU torch 2.13 and the wheels this project pins, on any x86-64 CPU; another build of
 torch, NumPy or glibc may round differently.
@@ -179,7 +183,7 @@ PINNED = [
         "23c550cc4c8b1770",
         id="tuned",
     ),
-    pytest.param("PointNav", {"fisher_subsample": 2}, False, "f5f34ebf3986c873", id="fisher subsample"),
+    pytest.param("PointNav", {"fisher_subsample": 2}, False, "dbc0f2ffea7aaee1", id="fisher subsample"),
     pytest.param("PointNav", {"adapt_log_std": False}, False, "681f895f45ea4588", id="log_std not adapted"),
     pytest.param("PointNav", {"num_inner_steps": 0}, False, "01d958c4dc9422c2", id="multi-task control"),
     pytest.param("PointNav", {"inner_objective": "lvc"}, True, "020a1154a394ccb5", id="lvc inner objective"),

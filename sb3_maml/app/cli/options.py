@@ -140,8 +140,9 @@ def training_options(
         "--fisher-subsample",
         type=POSITIVE_INT,
         metavar="K",
-        help="the outer step's Fisher-vector products on every K-th post-adaptation sample of each task, as OpenAI "
-        f"Baselines' TRPO uses every 5th (the gradient and line search use all; paper: {paper.fisher_subsample})",
+        help="the outer step's Fisher-vector products on every K-th sample of each task in every phase (the inner "
+        "steps' Hessians too, at the adapted parameters of all samples), as OpenAI Baselines' TRPO uses every 5th "
+        f"(the gradient and line search use all; paper: {paper.fisher_subsample})",
     )
     group.add_argument(
         "--first-order", action="store_true", default=None, help="first-order MAML (paper: second order)"

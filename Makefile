@@ -46,4 +46,4 @@ test: lint
 # most needs (the import contract and the pinned digests, which start programs); make test runs them all.
 test-quick: install
 	$(BIN)/python -m pytest -m "not slow and not ray and not render and not subprocess"
-	$(BIN)/python -m pytest tests/test_import_layers.py tests/sb3_maml/test_pinned_results.py
+	$(BIN)/python -m pytest tests/test_import_layers.py tests/sb3_maml/maml_trpo/test_pinned_results.py

@@ -23,7 +23,8 @@ CHILD = """
 import json, resource, sys
 import torch as th
 import ml10_gym
-from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml import MAMLTRPO
+from sb3_maml.common import adaptation
 
 def main():
     th.set_num_threads(1)

@@ -24,7 +24,8 @@ from pathlib import Path
 CHILD = """
 import json, sys, time
 import torch as th
-from sb3_maml import MAMLTRPO, adaptation
+from sb3_maml import MAMLTRPO
+from sb3_maml.common import adaptation
 
 def main():
     th.set_num_threads(1)

@@ -3,9 +3,9 @@
     python -m benchmarks.portable_numerics [--repeats 3] [--case second-order ML10 paper]
 
 Runs each case named by ``--case`` in a fresh interpreter on one core and one torch thread, in turn with this
-machine's own kernels and under :data:`sb3_maml.global_state.PORTABLE_NUMERICS`, ``--repeats`` times each way,
+machine's own kernels and under :data:`sb3_maml.common.global_state.PORTABLE_NUMERICS`, ``--repeats`` times each way,
 and prints the median seconds of ``learn`` each way and their ratio. ``second-order`` and ``ML10`` are cases of
-``tests/sb3_maml/test_pinned_results.py`` (3 PointNav iterations of 4 tasks x 2 episodes x 10 steps; 2 ML10
+``tests/sb3_maml/maml_trpo/test_pinned_results.py`` (3 PointNav iterations of 4 tasks x 2 episodes x 10 steps; 2 ML10
 iterations of 2 tasks x 1 episode x 40 steps), printed with the final parameters' digests (the portable ones are
 the pinned ones on every x86-64 CPU; the others are this CPU's). ``paper`` is one meta-iteration of the paper's
 configuration (20 tasks x 10 episodes x 150 steps, two phases, the outer step) with one sampler worker.
@@ -20,7 +20,7 @@ import sys
 from collections.abc import Callable
 
 from benchmarks._timing import interleaved
-from tests.sb3_maml.test_pinned_results import ROOT, child_environment, run_case
+from tests.sb3_maml.maml_trpo.test_pinned_results import ROOT, child_environment, run_case
 
 PAPER_ITERATION = """
 import json, os, time

@@ -39,7 +39,7 @@ from stable_baselines3.common.utils import ConstantSchedule
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import ml10_gym
-from sb3_maml import adaptation
+from sb3_maml.common import adaptation
 from sb3_maml.sampling import VecEnvSampler
 
 
@@ -142,8 +142,8 @@ def profile_collection(steps: int, n_envs: int) -> tuple[dict[str, float], float
     monitor = _cumulative(stats, "stable_baselines3/common/monitor.py", "step")
     monitor_reset = _cumulative(stats, "stable_baselines3/common/monitor.py", "reset")
     policy_time = (
-        _cumulative(stats, "sb3_maml/adaptation.py", "actor_outputs")
-        + _cumulative(stats, "sb3_maml/adaptation.py", "gaussian_log_prob")
+        _cumulative(stats, "sb3_maml/common/adaptation.py", "actor_outputs")
+        + _cumulative(stats, "sb3_maml/common/adaptation.py", "gaussian_log_prob")
         + _total(stats, "~", "<method 'exp' of 'torch._C.TensorBase' objects>")
     )
     rows = {

@@ -1,4 +1,4 @@
-"""Argument checks of ml10_gym, shared with sb3_maml (:mod:`sb3_maml.validation` re-exports them): one definition
+"""Argument checks of ml10_gym, shared with sb3_maml (:mod:`sb3_maml.common.validation` re-exports them): one definition
 each."""
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ Importing the package registers ``MAML-PointNav-v0`` (a fast, MuJoCo-free meta-e
 
 import ml10_gym  # noqa: F401  # registers the ML10 ids, so MAMLTRPO("MlpPolicy", "ML10-train-v0") works
 from sb3_maml import envs  # noqa: F401  # registers MAML-PointNav-v0
-from sb3_maml.adaptation import Params
+from sb3_maml.common.adaptation import Params
 from sb3_maml.maml_trpo import MAMLTRPO, MlpPolicy
 from sb3_maml.sampling import Rollouts
 

@@ -72,9 +72,14 @@ def test_the_import_contract_holds_layers_point_down_and_ml10_gym_stands_alone()
         ("sb3_maml/maml_trpo/trust_region.py", "from sb3_maml.app import experiment"),  # the algorithm reaching the app
         ("sb3_maml/sampling/base.py", "from sb3_maml.maml_trpo import MAMLTRPO"),  # a part reaching the algorithm
         ("ml10_gym/pool.py", "import sb3_maml"),  # the env suite reaching the algorithm's package
+        ("sb3_maml/common/validation.py", "from sb3_maml.sampling import Rollouts"),  # common reaching up
+        ("sb3_maml/evaluation/result.py", "import mujoco"),  # the library reaching the simulator
+        ("sb3_maml/helpers.py", "import json"),  # a new module in no layer (the contract is exhaustive)
     ],
 )
-def test_an_import_that_points_upward_breaks_the_contract(tmp_path: Path, module: str, upward: str) -> None:
+def test_an_import_that_points_upward_or_a_module_in_no_layer_breaks_the_contract(
+    tmp_path: Path, module: str, upward: str
+) -> None:
     ignore = shutil.ignore_patterns("__pycache__", "data")
     for package in ("sb3_maml", "ml10_gym"):
         shutil.copytree(ROOT / package, tmp_path / package, ignore=ignore)
@@ -83,7 +88,7 @@ def test_an_import_that_points_upward_breaks_the_contract(tmp_path: Path, module
         f.write(f"\n{upward}  # noqa\n")
     result = lint_imports(tmp_path)
     assert result.returncode != 0
-    assert "BROKEN" in result.stdout
+    assert "BROKEN" in result.stdout or "not listed as layers" in result.stdout
 
 
 def circles(graph: Any) -> list[tuple[str, str]]:
@@ -103,5 +108,5 @@ def test_no_module_imports_itself_through_others_at_run_time_and_a_circle_would_
 
     graph = grimp.build_graph("sb3_maml", "ml10_gym", exclude_type_checking_imports=True)
     assert circles(graph) == []
-    graph.add_import(importer="sb3_maml.adaptation", imported="sb3_maml.maml_trpo.maml_trpo")
-    assert ("sb3_maml.adaptation", "sb3_maml.maml_trpo.maml_trpo") in circles(graph)
+    graph.add_import(importer="sb3_maml.common.adaptation", imported="sb3_maml.maml_trpo.maml_trpo")
+    assert ("sb3_maml.common.adaptation", "sb3_maml.maml_trpo.maml_trpo") in circles(graph)

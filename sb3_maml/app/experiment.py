@@ -23,7 +23,6 @@ from stable_baselines3.common.callbacks import CallbackList
 
 from ml10_gym import TEST_TASKS, check_episode_limit
 from ml10_gym.tasks import check_family
-from sb3_maml.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
 from sb3_maml.app.provenance import provenance, record_resume
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.run_figures import lists_figures
@@ -36,23 +35,19 @@ from sb3_maml.app.run_directory import (
     RESULTS,
     RESULTS_MARKDOWN,
     VIDEOS,
-)
-from sb3_maml.baselines import BASELINES, Baseline
-from sb3_maml.callbacks import IterationCheckpoint, IterationHook, MetaEvalCallback
-from sb3_maml.checkpoints import (
-    checkpoint_iterations,
-    newest_checkpoint,
     run_logger,
-    save_atomically,
     truncated_history,
-    write_json_atomic,
 )
+from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
+from sb3_maml.common.baselines import BASELINES, Baseline
+from sb3_maml.common.files import checkpoint_iterations, newest_checkpoint, save_atomically, write_json_atomic
+from sb3_maml.common.validation import check_int
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained, evaluation_sampler
-from sb3_maml.evaluation_protocols import PROTOCOLS, benchmark_facts
+from sb3_maml.evaluation.callbacks import IterationCheckpoint, IterationHook, MetaEvalCallback
+from sb3_maml.evaluation.protocols import PROTOCOLS, benchmark_facts
 from sb3_maml.maml_trpo import MAMLTRPO
 from sb3_maml.maml_trpo.hyperparameters import PAPER_POLICY_KWARGS, reported_steps
 from sb3_maml.sampling import ProcessSampler, RaySampler, usable_cores
-from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
 
@@ -116,7 +111,7 @@ class ExperimentConfig:
     """Whether the inner step adapts the Gaussian's ``log_std``."""
     inner_objective: str = "reinforce"
     """The inner loss the outer step differentiates through: ``"reinforce"`` or ProMP's ``"lvc"``
-    (:data:`~sb3_maml.adaptation.INNER_OBJECTIVES`)."""
+    (:data:`~sb3_maml.common.adaptation.INNER_OBJECTIVES`)."""
     adapted_tensors: str = "all"
     """Which actor tensors the inner step adapts: ``"all"``, ``"head"`` (ANIL) or ``"body"`` (BOIL)."""
     inequality_coef: float = 0.0
@@ -332,7 +327,8 @@ def train(
     run's in ``iterations`` alone, which continues the run to that length (:func:`check_extension`): the first
     iterations of a longer run are those of the shorter one. ``sampling`` chooses the backend (recorded in
     config.json; a resume may use another). ``on_iteration(model)`` is called as each iteration starts
-    (:class:`~sb3_maml.callbacks.IterationHook`): raising :class:`~sb3_maml.maml_trpo.StopTraining` there stops the
+    (:class:`~sb3_maml.evaluation.callbacks.IterationHook`): raising :class:`~sb3_maml.maml_trpo.StopTraining` there
+    stops the
     run at a checkpoint of that iteration, and :class:`RunStopped` is raised.
     """
     # One thread outside the outer step: small networks gain nothing from more, and a fixed count keeps

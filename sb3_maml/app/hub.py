@@ -26,7 +26,7 @@ from typing import Any
 from sb3_maml.app.reporting.report import final_success
 from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.app.run_directory import CONFIG, RESULTS, VIDEOS
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.common.files import write_json_atomic
 from sb3_maml.maml_trpo import MAMLTRPO
 
 logger = logging.getLogger(__name__)

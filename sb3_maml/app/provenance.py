@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.common.files import write_json_atomic
 
 logger = logging.getLogger(__name__)
 
@@ -86,7 +86,7 @@ def machine() -> dict[str, str]:
     """The machine's kind, as far as it decides the bits of a run: ``cpu``, the processor's model name (Linux's
     ``/proc/cpuinfo``; elsewhere what :func:`platform.processor` says), and ``kernels``, the instruction set of the
     kernels torch's ATen chose for this CPU (``AVX512``, ``AVX2``; ``DEFAULT`` in the portable numerics mode, the same
-    on every x86-64 CPU: :data:`sb3_maml.global_state.PORTABLE_NUMERICS`)."""
+    on every x86-64 CPU: :data:`sb3_maml.common.global_state.PORTABLE_NUMERICS`)."""
     cpu = platform.processor() or platform.machine()
     try:
         lines = Path("/proc/cpuinfo").read_text().splitlines()

@@ -37,7 +37,7 @@ from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
 from sb3_maml.app.run_directory import CHECKPOINTS, CONFIG, RESULTS
-from sb3_maml.checkpoints import CHECKPOINT_PATTERN, write_json_atomic
+from sb3_maml.common.files import CHECKPOINT_PATTERN, write_json_atomic
 
 logger = logging.getLogger(__name__)
 

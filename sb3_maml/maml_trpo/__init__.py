@@ -28,7 +28,7 @@ The inner step adapts the policy MLP, the action head and ``log_std`` (``adapt_l
 ``log_std`` out of it; the outer step always trains it); the value network is never adapted.
 Episodes cut by the time limit are treated as over, without bootstrapping, as in garage's MAML-TRPO.
 
-Baselines (``baseline``, :mod:`sb3_maml.baselines`): ``"value"`` is the policy's value network, fitted after each
+Baselines (``baseline``, :mod:`sb3_maml.common.baselines`): ``"value"`` is the policy's value network, fitted after each
 iteration, and the only one that trains it; ``"linear"`` a linear feature baseline refitted on each task's data,
 as in the public implementations; ``"fitted_value"`` a value MLP with a time feature fitted on each phase's
 standardised returns before that phase's advantages.
@@ -36,7 +36,8 @@ standardised returns before that phase's advantages.
 Sampling: the backend is built on first use as ``sampler_class(env_factory, policy, n_workers, **sampler_kwargs)``
 (:class:`sb3_maml.sampling.Sampler`). With ``n_workers=1``, or with a VecEnv that is not a DummyVecEnv, tasks are
 stepped in this process. Results do not depend on the backend or the number of workers: task i of a phase draws
-its resets and action noise from its own seeded streams. Tasks come from :class:`sb3_maml.task_stream.TaskStream`,
+its resets and action noise from its own seeded streams. Tasks come from
+:class:`sb3_maml.maml_trpo.task_stream.TaskStream`,
 which saves with the model, as do the global random generators' states, so a loaded model continues exactly as
 the saved one would have.
 """

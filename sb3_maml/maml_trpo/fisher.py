@@ -19,7 +19,7 @@ The forward-mode pass is the learner's largest cost, and part of it is ``torch.f
 overhead, not arithmetic: :class:`TangentMap` records the pass's operations once (``make_fx``, the tracer
 behind ``torch.func.linearize``) with the data as inputs, and replays the recording for every product and
 every later meta-iteration with data of the same shapes. The recording runs the same kernels in the same order
-as the eager pass, so the products are bitwise the same (``tests/sb3_maml/test_fisher.py``), and the
+as the eager pass, so the products are bitwise the same (``tests/sb3_maml/maml_trpo/test_fisher.py``), and the
 forward-mode pass takes about a fifth less time at the paper's configuration (``python -m benchmarks.learner``).
 """
 
@@ -35,18 +35,19 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from torch.func import jvp, vjp
 from torch.fx.experimental.proxy_tensor import make_fx
 
-from sb3_maml import adaptation
+from sb3_maml.common import adaptation
 from sb3_maml.maml_trpo.trust_region import unflatten
 
 
 class AdaptedOutputs:
     """``theta`` (flat) -> (action-head outputs of the adapted policies on ``post_obs``, adapted ``log_std``).
 
-    A pure function of ``theta`` (the inner steps are :func:`sb3_maml.adaptation.adapt_parameters`, the same
+    A pure function of ``theta`` (the inner steps are :func:`sb3_maml.common.adaptation.adapt_parameters`, the same
     function collection adapts with), so that ``jvp`` and ``vjp`` compose with it.
 
     :param step_size_name: with learned inner step sizes, the entry of ``names`` that holds their logarithms
-        (``(S, P)``, see :func:`~sb3_maml.adaptation.adapt_parameters`); they are meta-parameters like the others.
+        (``(S, P)``, see :func:`~sb3_maml.common.adaptation.adapt_parameters`); they are meta-parameters like the
+        others.
     :param gradient_offsets: per inner step, constants added to its gradients (:func:`curvature_offsets`): with
         ``inner`` a subsample, the outputs at ``theta_old`` are then the full data's and their derivatives the
         subsample's.
@@ -106,7 +107,7 @@ class TangentMap:
     data have the same shapes; it is kept per policy (a weak reference) and per structure of the problem (the
     parameter and data shapes and dtypes, the inner learning rate, first or second order, the adapted names, the
     actor's module structure).
-    Only plain MLP policies are recorded (:func:`sb3_maml.adaptation.is_plain_mlp`): any other module could
+    Only plain MLP policies are recorded (:func:`sb3_maml.common.adaptation.is_plain_mlp`): any other module could
     hold state the recording would freeze. The others, and problems under :data:`TRACE_MIN_SAMPLES`, use
     ``torch.func.jvp`` directly.
     """

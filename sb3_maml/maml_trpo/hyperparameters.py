@@ -8,9 +8,9 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from sb3_maml.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
-from sb3_maml.baselines import BASELINES
-from sb3_maml.validation import check_int
+from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
+from sb3_maml.common.baselines import BASELINES
+from sb3_maml.common.validation import check_int
 
 PAPER_ITERATIONS = 300
 """Meta-iterations of the paper's experiment: ``learn()``'s default budget."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import pathlib
 import time
 import warnings
 from typing import Any, ClassVar, TypeVar
@@ -16,24 +18,29 @@ from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maml import adaptation
-from sb3_maml.adaptation import AdaptedTensors, InnerObjective, Params
-from sb3_maml.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch, meta_statistics
-from sb3_maml.global_state import torch_threads
-from sb3_maml.maml_trpo.hyperparameters import PAPER_ITERATIONS, PAPER_POLICY_KWARGS, check_hyperparameters
-from sb3_maml.maml_trpo.interface import MetaLearnerInterface
+from sb3_maml.common import adaptation
+from sb3_maml.common.adaptation import AdaptedTensors, InnerObjective, Params
+from sb3_maml.common.files import load_intact
+from sb3_maml.common.global_state import capture_rng_states, restore_rng_states, torch_threads
+from sb3_maml.common.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
+from sb3_maml.maml_trpo import persistence, progress, step_sizes
+from sb3_maml.maml_trpo.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch
+from sb3_maml.maml_trpo.hyperparameters import (
+    PAPER_ITERATIONS,
+    PAPER_POLICY_KWARGS,
+    check_hyperparameters,
+    reported_steps,
+)
 from sb3_maml.maml_trpo.outer_step import trpo_outer_step
-from sb3_maml.maml_trpo.persistence import ExactPersistence
 from sb3_maml.maml_trpo.policies import MlpPolicy, XavierMlpPolicy
 from sb3_maml.maml_trpo.progress import MetaProgressBarCallback, StopTraining, with_progress_bar
-from sb3_maml.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
+from sb3_maml.maml_trpo.task_stream import TaskStream
 from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores
-from sb3_maml.task_stream import TaskStream
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
 
 
-class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
+class MAMLTRPO(OnPolicyAlgorithm):
     """Model-Agnostic Meta-Learning with a TRPO outer update; the defaults are the paper's ML10 configuration.
 
     One meta-iteration is one ``collect_rollouts`` and one ``train`` (:mod:`sb3_maml.maml_trpo` has the steps and
@@ -57,9 +64,9 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
     :param first_order: first-order MAML (the inner gradient is held constant in the outer step).
     :param inner_objective: the inner loss the outer step differentiates through: ``"reinforce"`` (the paper's) or
         ``"lvc"``, ProMP's low-variance curvature objective, whose second derivatives add the term of the inner
-        data's sampling distribution (:data:`~sb3_maml.adaptation.INNER_OBJECTIVES`); the inner step is the same.
+        data's sampling distribution (:data:`~sb3_maml.common.adaptation.INNER_OBJECTIVES`); the inner step is the same.
     :param adapted_tensors: which actor tensors the inner step adapts: ``"all"``, ``"head"`` (ANIL) or ``"body"``
-        (BOIL) (:data:`~sb3_maml.adaptation.ADAPTED_TENSORS`).
+        (BOIL) (:data:`~sb3_maml.common.adaptation.ADAPTED_TENSORS`).
     :param adapt_log_std: whether the inner step adapts the Gaussian policy's ``log_std``.
     :param inequality_coef: TAML's inequality penalty (Jamal and Qi, 2019): the outer objective subtracts this times
         the spread of the pre-update per-task returns, estimated by the policy gradient of each task's return
@@ -75,7 +82,7 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
     :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"`` or
-        ``"fitted_value"`` (refitted on each task's or phase's data; see :mod:`sb3_maml.baselines`).
+        ``"fitted_value"`` (refitted on each task's or phase's data; see :mod:`sb3_maml.common.baselines`).
     :param learning_rate: the value network's Adam learning rate (a float or a schedule).
     :param n_critic_updates: passes over the iteration's data when fitting the value network.
     :param batch_size: minibatch size of the value-network fit.
@@ -267,12 +274,7 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
             self._phases.append(self._phase_batch(rollouts))
             if phase < self.num_inner_steps:
                 params = self._finite_or_previous(self._inner_step(params, self._phases[-1], phase), params)
-        for key, value in meta_statistics(self._phases[0], self._phases[-1]).items():
-            self.logger.record(key, value)
-        self.logger.record("time/sample_s", time.perf_counter() - start)
-        for part in ("env", "policy", "loop"):  # summed over the processes that stepped (Rollouts.seconds)
-            self.logger.record(f"time/sample_{part}_s", sum(p.rollouts.seconds.get(part, 0.0) for p in self._phases))
-        self.logger.record("time/sampler_restarts", self.sampler.restarts)
+        progress.record_collection(self.logger, self._phases, time.perf_counter() - start, self.sampler.restarts)
         return True
 
     def _step_hook(self, callback: BaseCallback) -> Any:
@@ -290,7 +292,8 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
         )
 
     def _inner_step(self, params: Params, phase: PhaseBatch, step: int = 0) -> Params:
-        """Inner step number ``step`` (from 0) per task on ``phase``: :func:`~sb3_maml.adaptation.adapt_parameters`,
+        """Inner step number ``step`` (from 0) per task on ``phase``:
+        :func:`~sb3_maml.common.adaptation.adapt_parameters`,
         as in the outer step."""
         log_sizes = None if self.log_inner_lr is None else self.log_inner_lr.detach()
         if log_sizes is not None and adaptation.stepped_names(params, self._adapted_names) != self._adapted_names:
@@ -344,29 +347,19 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
         threads = usable_cores() if self.sampler.parallel else th.get_num_threads()
         with torch_threads(threads):
             accepted, steps, improvement, new_kl = self.outer_step()
-        value_loss = self._fit_value_function() if self.baseline == "value" else float("nan")
+        value_loss = self._fit_value_function() if self.baseline == "value" else None
         self._n_updates += 1
-        self.logger.record("train/kl", new_kl)
-        self.logger.record("train/surrogate_improvement", improvement)
-        self.logger.record("train/line_search_steps", steps)
-        self.logger.record("train/line_search_success", float(accepted))
-        self.logger.record("train/skipped_updates", self.skipped_updates)
-        if self.baseline == "value":
-            self.logger.record("train/value_loss", value_loss)
-        if isinstance(self.policy.action_dist, adaptation.DiagGaussianDistribution):
-            self.logger.record("train/std", th.exp(self.policy.log_std).mean().item())
-        if self.log_inner_lr is not None:
-            for step, sizes in enumerate(self.inner_step_sizes):
-                for name, size in sizes.items():
-                    self.logger.record(f"train/inner_lr/{step}/{name}", size, exclude="stdout")
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("time/optimize_s", time.perf_counter() - start)
+        std = th.exp(self.policy.log_std).mean().item() if hasattr(self.policy, "log_std") else None
+        sizes = self.inner_step_sizes if self.log_inner_lr is not None else None
+        row = {"kl": new_kl, "surrogate_improvement": improvement, "line_search_steps": steps}
+        row |= {"line_search_success": float(accepted), "skipped_updates": self.skipped_updates}
+        progress.record_train(self.logger, row, value_loss, std, sizes, self._n_updates, time.perf_counter() - start)
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
 
     @property
     def phases(self) -> tuple[PhaseBatch, ...]:
-        """The meta-batch collected last, one :class:`~sb3_maml.advantages.PhaseBatch` per phase (before adaptation,
-        then after each inner step): what :meth:`train` steps on, and frees."""
+        """The meta-batch collected last, one :class:`~sb3_maml.maml_trpo.advantages.PhaseBatch` per phase (before
+        adaptation, then after each inner step): what :meth:`train` steps on, and frees."""
         return tuple(self._phases)
 
     def outer_step(self) -> tuple[bool, int, float, float]:
@@ -459,3 +452,139 @@ class MAMLTRPO(ExactPersistence, MetaLearnerInterface, OnPolicyAlgorithm):
             self._progress_bar = MetaProgressBarCallback()
             callback = with_progress_bar(callback, self._progress_bar)
         return super()._init_callback(callback, progress_bar=False)
+
+    @property
+    def actor_parameter_names(self) -> tuple[str, ...]:
+        """The policy's actor parameters (what the inner and outer steps move), in the policy's order."""
+        return tuple(self._actor_names)
+
+    @property
+    def adapted_parameter_names(self) -> tuple[str, ...]:
+        """The actor parameters the inner step adapts (all of them, ``log_std`` aside with ``adapt_log_std=False``)."""
+        return tuple(self._adapted_names)
+
+    @property
+    def inner_step_sizes(self) -> list[dict[str, float]]:
+        """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
+        ``learn_inner_lr``; the multi-task control, trained with none, lists the one step it is evaluated after);
+        evaluations with more steps than were trained use the last step's."""
+        return step_sizes.step_sizes_by_name(
+            self.log_inner_lr, self._adapted_names, self.inner_lr, reported_steps(self.num_inner_steps)
+        )
+
+    @property
+    def iterations_done(self) -> int:
+        """Meta-iterations completed (outer steps taken, accepted or not)."""
+        return int(self._n_updates)
+
+    @property
+    def reported_steps(self) -> int:
+        """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
+        for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
+        <sb3_maml.app.experiment.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
+        return reported_steps(self.num_inner_steps)
+
+    @property
+    def steps_per_iteration(self) -> int:
+        """Env steps of one meta-iteration: ``meta_batch_size * n_steps * (num_inner_steps + 1)``."""
+        return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)
+
+    def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
+        """Draw tasks (default ``meta_batch_size``) from the training env's task distribution
+        (:meth:`TaskStream.tasks <sb3_maml.maml_trpo.task_stream.TaskStream.tasks>`: a copy of the env that is never
+        stepped,
+        seeded once with the model's seed; for a VecEnv that is not a DummyVecEnv, its first sub-env)."""
+        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+        return self._task_stream.tasks(n_tasks or self.meta_batch_size, self.env)
+
+    def evaluation_seed(self, arm: str = "model") -> int:
+        """The next evaluation seed of ``arm`` (``"model"`` or ``"untrained_baseline"``), from a stream of the model's
+        own (:meth:`TaskStream.evaluation_seed <sb3_maml.maml_trpo.task_stream.TaskStream.evaluation_seed>`): evaluating
+        changes no training."""
+        return self._task_stream.evaluation_seed(arm)
+
+    def initial_parameters(self, n_tasks: int) -> Params:
+        """The policy's current actor parameters, batched over ``n_tasks`` tasks (what each task adapts from)."""
+        return adaptation.batch_parameters(adaptation.actor_parameters(self.policy, self._actor_names), n_tasks)
+
+    def adapted_policy(self, params: Params, task_index: int = 0) -> ActorCriticPolicy:
+        """A copy of the policy with one task's adapted ``params`` (batched over tasks, as :meth:`adapt` gives them):
+        ``predict`` works on it as usual."""
+        return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
+
+    def reinitialise(self, seed: int) -> None:
+        """Rebuild the networks as at construction, from ``seed`` (the task stream stays the model's): the untrained
+        baseline of an evaluation."""
+        self.seed = seed
+        self._setup_model()
+
+    def collect_meta_batch(self, callback: MaybeCallback = None) -> tuple[PhaseBatch, ...]:
+        """Collect one meta-batch outside :meth:`learn` (to inspect it, or to time :meth:`train` on it): the logger
+        and callbacks are set up as ``learn`` sets them up, the env steps count towards ``num_timesteps``.
+
+        :return: the phases :meth:`train` steps on (empty if a callback stopped the collection)."""
+        assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+        _, callback = self._setup_learn(self.steps_per_iteration, callback, reset_num_timesteps=False)
+        if not self.collect_rollouts(self.env, callback, None, self.n_steps):
+            self._phases = []
+        return tuple(self._phases)
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        return state_dicts, [*variables, step_sizes.VARIABLE] if self.log_inner_lr is not None else variables
+
+    def get_parameters(self) -> dict[str, dict]:
+        """SB3's ``get_parameters``, with the learned inner step sizes as ``{"log_inner_lr": {"log_inner_lr": t}}``
+        when the model learns them, so that ``set_parameters(other.get_parameters())`` carries them too."""
+        return persistence.with_step_sizes(super().get_parameters(), self.log_inner_lr)
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | pathlib.Path | io.BufferedIOBase | dict[str, Any],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """SB3's ``set_parameters``; from a saved file or a :meth:`get_parameters` dict it also restores learned inner
+        step sizes (SB3 restores only the state dicts, and the step sizes are a saved PyTorch variable, as SAC's
+        ``log_ent_coef``). Their fit is checked first, so a refused source changes nothing.
+
+        :raises ValueError: if the source has learned step sizes and this model adapts with a fixed ``inner_lr``,
+            or if they have another shape (other inner steps or adapted tensors)."""
+        saved, given = persistence.split_parameters(load_path_or_dict, device)
+        step_sizes.check_fit(saved, self.log_inner_lr, self.inner_lr)
+        super().set_parameters(given, exact_match, device)
+        if saved is not None and self.log_inner_lr is not None:
+            self.log_inner_lr.data = saved.detach().to(self.log_inner_lr.device).clone()
+
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
+        """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
+        exactly as the saved one would have (torch, numpy and Python's generators; the task stream is an attribute)."""
+        self._rng_states = capture_rng_states()  # pickled with the model's attributes, taken off again after
+        try:
+            super().save(path, exclude, include)
+        finally:
+            del self._rng_states
+
+    @classmethod
+    def load(
+        cls: type[SelfMAMLTRPO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | str | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfMAMLTRPO:
+        """Load a model, as SB3's ``load``, with a clear error for a truncated or corrupted file
+        (:func:`~sb3_maml.common.files.load_intact`); ``env`` may also be a registered id, as in the constructor.
+        The random states it was saved with are restored (SB3's load reseeds them)."""
+        persistence.refuse_a_fixed_step_for_learned_sizes(path, kwargs)
+        model = load_intact(
+            super().load, path, given_meta_env(env), device, custom_objects, print_system_info, force_reset, **kwargs
+        )
+        step_sizes.check_shape(model.log_inner_lr, model.num_inner_steps, len(model._adapted_names), path)
+        states = model.__dict__.pop("_rng_states", None)  # a model saved without them: as is
+        if states is not None:
+            restore_rng_states(states)
+        return model

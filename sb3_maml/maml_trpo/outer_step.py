@@ -29,9 +29,9 @@ import torch as th
 from sb3_contrib.common.utils import conjugate_gradient_solver
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from sb3_maml import adaptation
-from sb3_maml.advantages import PhaseBatch
+from sb3_maml.common import adaptation
 from sb3_maml.maml_trpo import fisher, trust_region
+from sb3_maml.maml_trpo.advantages import PhaseBatch
 
 
 @dataclass(frozen=True)
@@ -71,15 +71,16 @@ def trpo_outer_step(
     they are).
 
     :param phases: the meta-batch: the data of each inner step, then the post-adaptation data.
-    :param log_step_sizes: learned inner step sizes (:func:`~sb3_maml.adaptation.adapt_parameters`), or None for
+    :param log_step_sizes: learned inner step sizes (:func:`~sb3_maml.common.adaptation.adapt_parameters`), or None for
         ``inner_lr``.
     :param fisher_subsample: the Fisher-vector products (and the trust region's curvature along the direction) on
         every k-th sample of each task in every phase, the inner steps' Hessians included, at the adapted parameters
         of the full data (:func:`~sb3_maml.maml_trpo.fisher.curvature_offsets`); the gradient and the line search on
         all of them.
-    :param inner_objective: the inner loss differentiated through (:data:`~sb3_maml.adaptation.INNER_OBJECTIVES`).
+    :param inner_objective: the inner loss differentiated through
+    (:data:`~sb3_maml.common.adaptation.INNER_OBJECTIVES`).
     :param inequality_coef: the weight of TAML's inequality penalty on the pre-update data (``phases[0]``, which
-        must then be a :class:`~sb3_maml.advantages.PhaseBatch`, for its episode returns); 0 leaves it out.
+        must then be a :class:`~sb3_maml.maml_trpo.advantages.PhaseBatch`, for its episode returns); 0 leaves it out.
     """
     own = dict(policy.named_parameters())
     names, actor_params = list(actor_names), [cast(th.Tensor, own[name]) for name in actor_names]

@@ -1,10 +1,52 @@
-"""The progress bar of ``MAMLTRPO.learn(progress_bar=True)``: SB3's, counting the env steps of the tasks stepped; and
-:class:`StopTraining`, how a callback ends ``learn`` between two meta-iterations."""
+"""What ``MAMLTRPO.learn`` shows of its progress: each iteration's log row (:func:`record_collection`,
+:func:`record_train`: SB3's logger, so its csv, stdout and TensorBoard formats), the progress bar of
+``learn(progress_bar=True)`` (SB3's, counting the env steps of the tasks stepped); and :class:`StopTraining`, how a
+callback ends ``learn`` between two meta-iterations."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from stable_baselines3.common.callbacks import BaseCallback, ConvertCallback, ProgressBarCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import MaybeCallback
+
+from sb3_maml.maml_trpo.advantages import PhaseBatch, meta_statistics
+
+
+def record_collection(logger: Logger, phases: Sequence[PhaseBatch], seconds: float, restarts: int) -> None:
+    """The meta-batch's rows: returns and success before and after adaptation (``meta/``), and where its time went
+    (``time/sample_*``, summed over the processes that stepped: :attr:`~sb3_maml.sampling.Rollouts.seconds`)."""
+    for key, value in meta_statistics(phases[0], phases[-1]).items():
+        logger.record(key, value)
+    logger.record("time/sample_s", seconds)
+    for part in ("env", "policy", "loop"):
+        logger.record(f"time/sample_{part}_s", sum(p.rollouts.seconds.get(part, 0.0) for p in phases))
+    logger.record("time/sampler_restarts", restarts)
+
+
+def record_train(
+    logger: Logger,
+    row: dict[str, float],
+    value_loss: float | None,
+    std: float | None,
+    step_sizes: list[dict[str, float]] | None,
+    n_updates: int,
+    seconds: float,
+) -> None:
+    """The outer step's rows (``train/``: its KL, surrogate improvement, line search; the value loss with a value
+    baseline, the Gaussian's mean std, learned step sizes per step and tensor) and its time."""
+    for key, value in row.items():
+        logger.record(f"train/{key}", value)
+    if value_loss is not None:
+        logger.record("train/value_loss", value_loss)
+    if std is not None:
+        logger.record("train/std", std)
+    for step, sizes in enumerate(step_sizes or []):
+        for name, size in sizes.items():
+            logger.record(f"train/inner_lr/{step}/{name}", size, exclude="stdout")
+    logger.record("train/n_updates", n_updates, exclude="tensorboard")
+    logger.record("time/optimize_s", seconds)
 
 
 class StopTraining(Exception):  # a signal to learn, not an error
@@ -13,8 +55,9 @@ class StopTraining(Exception):  # a signal to learn, not an error
 
     ``learn`` then ends as when a callback's ``on_step`` returns False, but between two iterations: nothing of the
     next one was drawn, so the model's state (and the checkpoint that
-    :class:`~sb3_maml.callbacks.IterationCheckpoint` saves at the training's end) is exactly that of an
-    uninterrupted run after ``iterations_done`` iterations. :class:`~sb3_maml.callbacks.IterationHook` raises it.
+    :class:`~sb3_maml.evaluation.callbacks.IterationCheckpoint` saves at the training's end) is exactly that of an
+    uninterrupted run after ``iterations_done`` iterations. :class:`~sb3_maml.evaluation.callbacks.IterationHook`
+    raises it.
     """
 
 

@@ -2,7 +2,7 @@
 how a model's ``log_inner_lr`` is read by name and restored from a saved file.
 
 The sizes are kept as logarithms, one row per trained inner step and one column per adapted parameter tensor
-(:func:`sb3_maml.adaptation.initial_log_step_sizes` makes them), and saved with the model as an SB3 PyTorch
+(:func:`sb3_maml.common.adaptation.initial_log_step_sizes` makes them), and saved with the model as an SB3 PyTorch
 variable, as SAC's ``log_ent_coef``.
 """
 

@@ -9,7 +9,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch as th
 
-from sb3_maml.adaptation import Params
+from sb3_maml.common.adaptation import Params
 
 StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
 """Called after every vectorised env step with (envs stepped, infos, dones); False stops collection."""

@@ -9,7 +9,7 @@ import gymnasium as gym
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_maml.meta_env import env_factory
+from sb3_maml.common.meta_env import env_factory
 from sb3_maml.sampling.base import Sampler
 from sb3_maml.sampling.local import LocalSampler, VecEnvSampler
 from sb3_maml.sampling.process import EnvFactory, ProcessSampler
@@ -31,7 +31,7 @@ def make_sampler(
 
 def vec_env_factory(env: VecEnv) -> EnvFactory:
     """A factory of fresh copies of a VecEnv's sub-envs: from its first env (a DummyVecEnv), else from the sub-envs'
-    spec (:func:`~sb3_maml.meta_env.env_factory`).
+    spec (:func:`~sb3_maml.common.meta_env.env_factory`).
 
     :raises ValueError: if the sub-envs cannot be rebuilt (no spec), saying what can be.
     """

@@ -14,9 +14,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_maml import adaptation
-from sb3_maml.adaptation import Params
-from sb3_maml.meta_env import Prebuilt
+from sb3_maml.common import adaptation
+from sb3_maml.common.adaptation import Params
+from sb3_maml.common.meta_env import Prebuilt
 from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample
 
 

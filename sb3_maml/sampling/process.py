@@ -56,10 +56,10 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from sb3_maml.adaptation import Params
+from sb3_maml.common.adaptation import Params
+from sb3_maml.common.validation import check_int
 from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.worker import FAILED, HELLO, READY
-from sb3_maml.validation import check_int
 
 EnvFactory = Callable[[], gym.Env]
 logger = logging.getLogger(__name__)

@@ -49,11 +49,11 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 
-from sb3_maml.adaptation import Params
+from sb3_maml.common.adaptation import Params
+from sb3_maml.common.validation import check_int
 from sb3_maml.sampling.base import RecordedSteps, Rollouts, StepHook
 from sb3_maml.sampling.local import LocalSampler
 from sb3_maml.sampling.process import EnvFactory
-from sb3_maml.validation import check_int
 
 logger = logging.getLogger(__name__)
 

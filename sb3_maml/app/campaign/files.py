@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 
 from sb3_maml.app.run_directory import CHECKPOINTS, CONFIG, EVAL_HISTORY, FINAL_EVALUATION, MODEL, PROGRESS, VIDEOS
-from sb3_maml.checkpoints import checkpoint_iterations, checkpoint_path, newest_checkpoint
+from sb3_maml.common.files import checkpoint_iterations, checkpoint_path, newest_checkpoint
 
 TENSORBOARD_EVENTS = "events.out.tfevents.*"
 """SB3's tensorboard files in a run directory (a new one per resume)."""

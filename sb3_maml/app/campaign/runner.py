@@ -30,7 +30,7 @@ from sb3_maml.app.campaign.plan import Plan, RunSpec
 from sb3_maml.app.campaign.step_size import STEP_SIZES, choose_step_size, chosen_directory
 from sb3_maml.app.experiment import RunStopped, Sampling, config_differences, load_run, reproduce
 from sb3_maml.app.run_directory import CONFIG, FINAL_EVALUATION
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.common.files import write_json_atomic
 from sb3_maml.maml_trpo import StopTraining
 
 if TYPE_CHECKING:
@@ -111,7 +111,8 @@ class Budget:
         self._last = None  # the first iteration of a run also times its set-up: not an iteration's time
 
     def on_iteration(self, model: MAMLTRPO) -> None:
-        """:class:`~sb3_maml.callbacks.IterationHook`'s function: raise StopTraining when the run must stop here."""
+        """:class:`~sb3_maml.evaluation.callbacks.IterationHook`'s function: raise StopTraining when the run must stop
+        here."""
         now, done = time.monotonic(), model.iterations_done
         if self._last is not None and done > self._last[0]:
             spent = (now - self._last[1]) / (done - self._last[0])

@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ml10_gym import MAX_EPISODE_STEPS
-from sb3_maml.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
 from sb3_maml.app.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
-from sb3_maml.baselines import BASELINES
-from sb3_maml.evaluation_protocols import PROTOCOLS
+from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
+from sb3_maml.common.baselines import BASELINES
+from sb3_maml.evaluation.protocols import PROTOCOLS
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO

@@ -4,7 +4,8 @@ A run directory (written by ``ml10-maml train`` / ``reproduce`` / ``evaluate``) 
 
 - ``config.json``: the configuration and seed;
 - ``progress.csv``: SB3's csv log, one row per meta-iteration;
-- ``eval_history.json``: the held-out evaluations during training (:class:`~sb3_maml.callbacks.MetaEvalCallback`);
+- ``eval_history.json``: the held-out evaluations during training
+(:class:`~sb3_maml.evaluation.callbacks.MetaEvalCallback`);
 - ``final_evaluation.json``: the final adaptation results (``test.maml``, ``test.baseline``, ``train.maml``).
 
 Every file is optional: :func:`make_report` draws what the files present allow, and says in
@@ -29,7 +30,7 @@ from sb3_maml.app.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_
 from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.app.reporting.training_gap import CHOSEN_CHECKPOINT, training_gap
 from sb3_maml.app.run_directory import RESULTS, RESULTS_MARKDOWN
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.common.files import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
 
 logger = logging.getLogger(__name__)

@@ -42,7 +42,7 @@ from sb3_maml.app.reporting.study_figures import STUDY_FIGURES, draw_figures
 from sb3_maml.app.reporting.study_markdown import SPLITS, WHO, study_markdown
 from sb3_maml.app.reporting.training_gap import GAP_WINDOW, training_gap
 from sb3_maml.app.run_directory import CONFIG, FINAL_EVALUATION
-from sb3_maml.checkpoints import write_json_atomic
+from sb3_maml.common.files import write_json_atomic
 
 __all__ = ["STUDY_FIGURES", "aggregate", "find_runs", "is_finished", "seed_directory", "study_markdown"]
 

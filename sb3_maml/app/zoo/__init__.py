@@ -11,7 +11,7 @@ For ``--algo maml_trpo`` it also
   ``MAML-PointNav-v0``) unless ``-conf/--conf-file`` names another file;
 - turns the zoo's ``EvalCallback`` off (``--eval-freq -1``) unless ``--eval-freq`` is given: it scores the
   policy *before* adaptation, which says little of a meta-learner. The configuration's
-  :class:`~sb3_maml.callbacks.MetaEvalCallback` evaluates held-out tasks after adaptation instead.
+  :class:`~sb3_maml.evaluation.callbacks.MetaEvalCallback` evaluates held-out tasks after adaptation instead.
 
 The zoo's ``enjoy`` and ``record_video`` run through it too (``python -m sb3_maml.app.zoo enjoy ...``,
 ``python -m sb3_maml.app.zoo record_video ...``, with their usual options). For ``--algo maml_trpo`` a meta-learned

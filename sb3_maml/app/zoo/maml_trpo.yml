@@ -30,7 +30,7 @@ ML10-train-v0:
   gamma: 0.99
   gae_lambda: 1.0
   callback:
-    - sb3_maml.callbacks.MetaEvalCallback:
+    - sb3_maml.evaluation.callbacks.MetaEvalCallback:
         eval_env: ML10-test-v0
         eval_freq: 10
         n_tasks: 10
@@ -51,7 +51,7 @@ MAML-PointNav-v0:
   gamma: 0.99
   gae_lambda: 1.0
   callback:
-    - sb3_maml.callbacks.MetaEvalCallback:
+    - sb3_maml.evaluation.callbacks.MetaEvalCallback:
         eval_env: MAML-PointNav-v0
         eval_freq: 25
         n_tasks: 20

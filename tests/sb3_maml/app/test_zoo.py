@@ -41,13 +41,16 @@ def test_zoo_trains_maml_trpo_and_the_saved_model_loads_with_maml_trpo_load(tmp_
     assert model.num_timesteps == 1600 and model.iterations_done == 1
     assert (model.meta_batch_size, model.episodes_per_task) == (4, 2)  # the -params overrides
     assert model.inner_lr == 0.1 and model.baseline == "linear"  # from maml_trpo.yml
-    assert "sb3_maml.callbacks.MetaEvalCallback" in (saved.parent / "MAML-PointNav-v0" / "config.yml").read_text()
+    assert (
+        "sb3_maml.evaluation.callbacks.MetaEvalCallback"
+        in (saved.parent / "MAML-PointNav-v0" / "config.yml").read_text()
+    )
     history = json.loads((tmp_path / "eval.json").read_text())
     assert [h["iteration"] for h in history] == [0, 1]  # evaluated before training and at its end
 
 
 SMALL_EVALUATION = {  # the config's PointNav evaluation (20 tasks x 20 episodes, twice) on 2 tasks x 1 episode
-    "sb3_maml.callbacks.MetaEvalCallback": {
+    "sb3_maml.evaluation.callbacks.MetaEvalCallback": {
         "eval_env": "MAML-PointNav-v0",
         "eval_freq": 25,
         "n_tasks": 2,
@@ -91,7 +94,7 @@ def test_ml10_zoo_config_is_the_papers_configuration() -> None:
     steps_per_iteration = paper.meta_batch_size * paper.episodes_per_task * paper.max_episode_steps * 2
     assert ml10["n_timesteps"] == paper.iterations * steps_per_iteration
     (callback,) = ml10["callback"]
-    assert callback["sb3_maml.callbacks.MetaEvalCallback"]["eval_env"] == paper.eval_env
+    assert callback["sb3_maml.evaluation.callbacks.MetaEvalCallback"]["eval_env"] == paper.eval_env
 
 
 def zoo_folder(tmp_path: Path, env_id: str, **kwargs: object) -> Path:

@@ -32,7 +32,7 @@ from torch.profiler import profile
 
 from benchmarks._timing import stock_rate
 from sb3_maml import MAMLTRPO
-from sb3_maml.app.experiment import CONFIGS, PRESETS, with_preset
+from sb3_maml.app.config import CONFIGS, PRESETS, with_preset
 from sb3_maml.maml_trpo import fisher, trust_region
 
 

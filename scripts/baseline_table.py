@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_maml.app.experiment import CONFIGS
+from sb3_maml.app.config import CONFIGS
 from sb3_maml.app.reporting.run_logs import RunLogs
 
 NOT_AN_ARM = {"iterations", "preset", "video_families", "eval_freq", "eval_tasks", "eval_episodes", "checkpoint_freq"}

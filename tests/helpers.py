@@ -17,7 +17,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 
 import ml10_gym
 import sb3_maml  # noqa: F401  # registers MAML-PointNav-v0
-from sb3_maml.app.experiment import ExperimentConfig
+from sb3_maml.app.config import ExperimentConfig
 from sb3_maml.common import adaptation
 from sb3_maml.maml_trpo import trust_region
 

@@ -16,7 +16,7 @@ import ml10_gym
 from sb3_maml import MAMLTRPO
 from sb3_maml.app import hub
 from sb3_maml.app.cli import main
-from sb3_maml.app.experiment import ExperimentConfig
+from sb3_maml.app.config import ExperimentConfig
 from sb3_maml.evaluation import evaluate_adaptation
 from tests.helpers import TINY, point_nav
 
@@ -220,7 +220,7 @@ def _campaign(tmp: Path) -> Path:
 
 
 def _preset(name: str) -> object:
-    from sb3_maml.app.experiment import CONFIGS, with_preset
+    from sb3_maml.app.config import CONFIGS, with_preset
 
     return with_preset(CONFIGS["paper"], name)
 
@@ -230,7 +230,7 @@ def _study_config(tmp: Path) -> bool:
     import dataclasses
     import json
 
-    from sb3_maml.app.experiment import CONFIGS
+    from sb3_maml.app.config import CONFIGS
 
     (tmp / "study_config.json").write_text(json.dumps({"config": dataclasses.asdict(CONFIGS["smoke"]), "seeds": [0]}))
     return True
@@ -242,7 +242,7 @@ def _checkpointed_run(tmp: Path, done: int) -> Path:
     import dataclasses
     import json
 
-    from sb3_maml.app.experiment import CONFIGS
+    from sb3_maml.app.config import CONFIGS
 
     (tmp / "checkpoints").mkdir(parents=True)
     (tmp / "checkpoints" / f"maml_{done:05d}_iterations.zip").write_bytes(b"")

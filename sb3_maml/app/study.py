@@ -32,7 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from sb3_maml.app.experiment import ExperimentConfig, Sampling, config_differences, load_run, reproduce
+from sb3_maml.app.config import ExperimentConfig, Sampling
+from sb3_maml.app.experiment import config_differences, load_run, reproduce
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.statistics import DEFAULT_REPS, DEFAULT_SEED
 from sb3_maml.app.reporting.study_report import aggregate, is_finished, seed_directory
@@ -110,7 +111,7 @@ def run_sequentially(
     jobs: Sequence[SeedJob],
     config: ExperimentConfig,
     progress_bar: bool,
-    sampling: Sampling = Sampling(),  # noqa: B008  # frozen: safe as a default
+    sampling: Sampling = Sampling(),  # frozen: safe as a default
     video: bool = True,
 ) -> None:
     """Run the seeds one after another: finished ones are kept, interrupted ones resumed, new ones started,

@@ -481,7 +481,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def reported_steps(self) -> int:
         """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
         for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
-        <sb3_maml.app.experiment.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
+        <sb3_maml.app.config.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
         return reported_steps(self.num_inner_steps)
 
     @property

@@ -17,7 +17,7 @@ from typing import Any
 
 from sb3_maml.app.campaign.plan import RunSpec
 from sb3_maml.app.campaign.runner import Budget, Executor, Progress, RunState, execute_run, run_state
-from sb3_maml.app.experiment import Sampling
+from sb3_maml.app.config import Sampling
 
 logger = logging.getLogger(__name__)
 

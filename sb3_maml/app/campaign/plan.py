@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_maml.app.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
+from sb3_maml.app.config import CONFIGS, PRESETS, ExperimentConfig, with_preset
 
 if sys.version_info >= (3, 11):
     import tomllib

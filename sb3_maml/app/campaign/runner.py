@@ -28,7 +28,8 @@ from typing import TYPE_CHECKING, Literal
 from sb3_maml.app.campaign.files import copy_for_continuing, final_iterations
 from sb3_maml.app.campaign.plan import Plan, RunSpec
 from sb3_maml.app.campaign.step_size import STEP_SIZES, choose_step_size, chosen_directory
-from sb3_maml.app.experiment import RunStopped, Sampling, config_differences, load_run, reproduce
+from sb3_maml.app.config import Sampling
+from sb3_maml.app.experiment import RunStopped, config_differences, load_run, reproduce
 from sb3_maml.app.run_directory import CONFIG, FINAL_EVALUATION
 from sb3_maml.common.files import write_json_atomic
 from sb3_maml.maml_trpo import StopTraining
@@ -243,7 +244,7 @@ def run_sequentially(
 def run_campaign(
     plan: Plan,
     out: Path,
-    sampling: Sampling = Sampling(),  # noqa: B008  # frozen: safe as a default
+    sampling: Sampling = Sampling(),  # frozen: safe as a default
     budget: Budget | None = None,
     executor: Executor = run_sequentially,
     progress: Progress | None = None,

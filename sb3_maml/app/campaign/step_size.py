@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maml.app.experiment import ExperimentConfig, Sampling, evaluated_model, final_evaluation
+from sb3_maml.app.config import ExperimentConfig, Sampling
+from sb3_maml.app.experiment import evaluated_model, final_evaluation
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.run_directory import FINAL_EVALUATION, MODEL
 from sb3_maml.common.files import write_json_atomic

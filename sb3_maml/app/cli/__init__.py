@@ -42,7 +42,7 @@ from sb3_maml.app.cli.options import (
 )
 from sb3_maml.app.cli.study import add_study_command, run_study
 from sb3_maml.app.cli.video import add_video_command, run_video
-from sb3_maml.app.experiment import CONFIGS
+from sb3_maml.app.config import CONFIGS
 from sb3_maml.app.provenance import package_version
 from sb3_maml.app.reporting.run_figures import RUN_FIGURES, figure_lines
 

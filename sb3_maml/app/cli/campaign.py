@@ -153,7 +153,7 @@ def run_campaign_command(args: argparse.Namespace) -> int:
 
     log = logging.getLogger("ml10-maml")
     plan = load_plan(args.plan)
-    from sb3_maml.app.experiment import Sampling
+    from sb3_maml.app.config import Sampling
 
     sampling = Sampling(args.sampler, args.n_workers)  # inside each run (--ray-address is where the runs go)
     if args.from_carry is not None:

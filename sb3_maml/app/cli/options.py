@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ml10_gym import MAX_EPISODE_STEPS
-from sb3_maml.app.experiment import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
+from sb3_maml.app.config import CONFIGS, PRESETS, SAMPLERS, ExperimentConfig, Sampling, with_preset
 from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
 from sb3_maml.common.baselines import BASELINES
 from sb3_maml.evaluation.protocols import PROTOCOLS

@@ -131,7 +131,7 @@ def check_one_configuration(runs: Sequence[RunLogs]) -> None:
     """Refuse to aggregate runs of different configurations, of differently evaluated models
     (:data:`EVALUATION_SETTINGS`) or of the same seed, naming the difference.
 
-    Each configuration is read as a resume reads it (:meth:`~sb3_maml.app.experiment.ExperimentConfig.from_record`),
+    Each configuration is read as a resume reads it (:meth:`~sb3_maml.app.config.ExperimentConfig.from_record`),
     so a run started before a field existed has that field's default.
     """
     from sb3_maml.app.experiment import ExperimentConfig  # torch and SB3: only for aggregating

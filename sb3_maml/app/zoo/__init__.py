@@ -178,7 +178,7 @@ class _Adaptation:
         import gymnasium as gym
 
         from sb3_maml import MAMLTRPO
-        from sb3_maml.app.experiment import Sampling
+        from sb3_maml.app.config import Sampling
         from sb3_maml.evaluation import adaptation_rollouts
 
         model = MAMLTRPO.load(path, device=device)

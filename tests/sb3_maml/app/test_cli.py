@@ -14,7 +14,7 @@ import pytest
 import ml10_gym
 from sb3_maml.app.cli import build_parser, main
 from sb3_maml.app.cli.options import run_config
-from sb3_maml.app.experiment import ExperimentConfig
+from sb3_maml.app.config import ExperimentConfig
 from sb3_maml.app.reporting.report import FIGURES
 from tests.fresh_home import new_user_environment
 
@@ -219,7 +219,7 @@ def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
 
 
 def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given() -> None:
-    from sb3_maml.app.experiment import CONFIGS
+    from sb3_maml.app.config import CONFIGS
 
     paper = CONFIGS["paper"]
     args = build_parser().parse_args(["evaluate", "m.zip", "--out", "x"])

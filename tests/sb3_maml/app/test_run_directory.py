@@ -14,7 +14,8 @@ from stable_baselines3.common import logger as sb3_logger
 
 from sb3_maml.app import provenance
 from sb3_maml.app.cli import main
-from sb3_maml.app.experiment import Sampling, train
+from sb3_maml.app.config import Sampling
+from sb3_maml.app.experiment import train
 from sb3_maml.app.reporting.report import make_report
 from tests.helpers import POINT_NAV_RUN
 

@@ -15,7 +15,7 @@ import pytest
 
 import ml10_gym
 from sb3_maml.app.cli import main
-from sb3_maml.app.experiment import CONFIGS, ExperimentConfig
+from sb3_maml.app.config import CONFIGS, ExperimentConfig
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.study_report import STUDY_FIGURES, aggregate, find_runs, summarise
 from sb3_maml.app.study import STUDY_CONFIG, check_seed_run, plan, seed_state, study_seeds

@@ -6,7 +6,8 @@ import dataclasses
 import json
 from pathlib import Path
 
-from sb3_maml.app.experiment import Sampling, reproduce
+from sb3_maml.app.config import Sampling
+from sb3_maml.app.experiment import reproduce
 from sb3_maml.app.reporting.training_gap import CHECKPOINT_RULE, chosen_checkpoint
 from tests.helpers import POINT_NAV_RUN
 

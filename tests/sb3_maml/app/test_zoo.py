@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.app.experiment import CONFIGS, Sampling
+from sb3_maml.app.config import CONFIGS, Sampling
 from sb3_maml.evaluation import adaptation_rollouts
 from tests.fresh_home import new_user_environment
 

@@ -7,7 +7,7 @@ import pytest
 
 from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml import MAMLTRPO
-from sb3_maml.app.experiment import ExperimentConfig
+from sb3_maml.app.config import ExperimentConfig
 from sb3_maml.evaluation import evaluate_adaptation
 from sb3_maml.evaluation.callbacks import MetaEvalCallback
 from tests.helpers import TINY, point_nav

@@ -13,7 +13,7 @@ import pytest
 from sb3_maml import MAMLTRPO
 from sb3_maml.app.cli import build_parser
 from sb3_maml.app.cli.options import run_config
-from sb3_maml.app.experiment import CONFIGS, PRESETS, ExperimentConfig, with_preset
+from sb3_maml.app.config import CONFIGS, PRESETS, ExperimentConfig, with_preset
 from sb3_maml.common.meta_env import meta_vec_env
 from sb3_maml.envs.point_nav import SUCCESS_RADIUS
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation

@@ -11,7 +11,7 @@ import torch as th
 from torch import nn
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.app.experiment import CONFIGS, with_preset
+from sb3_maml.app.config import CONFIGS, with_preset
 from tests.helpers import TINY, point_nav
 
 

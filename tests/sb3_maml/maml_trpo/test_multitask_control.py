@@ -8,7 +8,7 @@ import dataclasses
 import torch as th
 
 from sb3_maml import MAMLTRPO
-from sb3_maml.app.experiment import CONFIGS, PRESETS, with_preset
+from sb3_maml.app.config import CONFIGS, PRESETS, with_preset
 from sb3_maml.common import adaptation
 from sb3_maml.evaluation import evaluate_adaptation
 from tests.helpers import TINY, point_nav

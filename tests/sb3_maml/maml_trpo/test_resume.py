@@ -93,7 +93,8 @@ def test_a_run_continued_to_more_iterations_ends_as_a_run_of_that_length_from_th
     import json
 
     from sb3_maml.app.cli import main
-    from sb3_maml.app.experiment import Sampling, train
+    from sb3_maml.app.config import Sampling
+    from sb3_maml.app.experiment import train
 
     config = dataclasses.replace(POINT_NAV_RUN, iterations=3, learn_inner_lr=True)  # its step sizes continue too
     straight, short = tmp_path / "straight", tmp_path / "short"

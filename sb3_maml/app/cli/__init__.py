@@ -17,6 +17,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
+import sys
 import textwrap
 from collections.abc import Sequence
 from pathlib import Path
@@ -173,6 +175,16 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``ml10-maml``: the exit status (0 done, 2 an error it explains, 3 a campaign left unfinished, 1 a reader of
+    its output that went away, as ``ml10-maml campaign ... --dry-run | head`` does)."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:  # the reader of stdout closed it: stop quietly, as shell tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's flush at exit would fail again
+        return 1
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
     log = logging.getLogger("ml10-maml")

@@ -156,6 +156,20 @@ def test_a_bad_plan_exits_2_before_any_directory_is_written(tmp_path: Path) -> N
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.subprocess
+def test_a_dry_run_whose_reader_goes_away_stops_quietly(tmp_path: Path) -> None:
+    """``ml10-maml campaign PLAN --dry-run | head -n 1``: no BrokenPipeError traceback, not even at exit."""
+    command = [sys.executable, "-m", "sb3_maml.app.cli", "campaign", str(write_plan(tmp_path)), "--dry-run"]
+    writer = subprocess.Popen(
+        [*command, "--out", str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    assert writer.stdout is not None and writer.stderr is not None
+    writer.stdout.close()  # the reader goes away before a line is written
+    errors = writer.stderr.read()
+    assert writer.wait(timeout=120) == 1
+    assert "Traceback" not in errors and "BrokenPipe" not in errors, errors
+
+
 def test_runs_interleave_arms_by_seed_and_a_continued_run_follows_its_source() -> None:
     assert [run.name for run in parse_plan(PLAN).runs()] == RUNS
     text = PLAN.replace("seeds = [0]\niterations = 6", "seeds = [1]\niterations = 6")

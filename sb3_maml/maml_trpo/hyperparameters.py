@@ -22,6 +22,17 @@ PAPER_POLICY_KWARGS: dict[str, Any] = {
 """The paper's networks: (100, 100) tanh Gaussian policy, learned diagonal std; (32, 32) tanh value MLP."""
 
 
+UNUSED_ON_POLICY_ARGUMENTS: dict[str, Any] = {
+    "ent_coef": 0.0,
+    "vf_coef": 0.0,
+    "max_grad_norm": 0.0,
+    "use_sde": False,
+    "sde_sample_freq": -1,
+}
+"""SB3's ``OnPolicyAlgorithm`` arguments that MAML-TRPO has no use for (no entropy bonus, no joint loss, no gradient
+clipping, no gSDE): what ``MAMLTRPO`` passes for them."""
+
+
 def reported_steps(num_inner_steps: int) -> int:
     """The inner steps after which a model trained with ``num_inner_steps`` is evaluated, filmed and reported by
     default: the trained ones, or 1 for the multi-task control (trained with none).

@@ -28,6 +28,7 @@ from sb3_maml.maml_trpo.advantages import Baseline, PhaseBatch, fit_value_networ
 from sb3_maml.maml_trpo.hyperparameters import (
     PAPER_ITERATIONS,
     PAPER_POLICY_KWARGS,
+    UNUSED_ON_POLICY_ARGUMENTS,
     check_hyperparameters,
     reported_steps,
 )
@@ -156,11 +157,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
             n_steps=n_steps or 0,  # resolved from the env's episode limit in _setup_model
             gamma=gamma,
             gae_lambda=gae_lambda,
-            ent_coef=0.0,
-            vf_coef=0.0,
-            max_grad_norm=0.0,
-            use_sde=False,
-            sde_sample_freq=-1,
+            **UNUSED_ON_POLICY_ARGUMENTS,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs={**PAPER_POLICY_KWARGS, **(policy_kwargs or {})},
@@ -170,29 +167,21 @@ class MAMLTRPO(OnPolicyAlgorithm):
             _init_setup_model=False,
             supported_action_spaces=(spaces.Box, spaces.Discrete),
         )
-        self.meta_batch_size = meta_batch_size
-        self.episodes_per_task = episodes_per_task
-        self.inner_lr = inner_lr
-        self.num_inner_steps = num_inner_steps
-        self.learn_inner_lr = learn_inner_lr
-        self.first_order = first_order
-        self.inner_objective = inner_objective
-        self.adapted_tensors = adapted_tensors
-        self.inequality_coef = inequality_coef
-        self.adapt_log_std = adapt_log_std
-        self.target_kl = target_kl
-        self.cg_max_steps = cg_max_steps
-        self.cg_damping = cg_damping
-        self.fisher_subsample = fisher_subsample
+        # the inner step
+        self.meta_batch_size, self.episodes_per_task = meta_batch_size, episodes_per_task
+        self.inner_lr, self.num_inner_steps, self.learn_inner_lr = inner_lr, num_inner_steps, learn_inner_lr
+        self.first_order, self.inner_objective, self.adapted_tensors = first_order, inner_objective, adapted_tensors
+        self.adapt_log_std, self.inequality_coef = adapt_log_std, inequality_coef
+        # the outer step
+        self.target_kl, self.cg_max_steps, self.cg_damping = target_kl, cg_max_steps, cg_damping
+        self.fisher_subsample, self.line_search_max_iter = fisher_subsample, line_search_max_iter
         self.line_search_shrinking_factor = line_search_shrinking_factor
-        self.line_search_max_iter = line_search_max_iter
-        self.baseline = baseline
-        self.n_critic_updates = n_critic_updates
-        self.batch_size = batch_size
-        self.normalize_advantage = normalize_advantage
+        # advantages and the value network
+        self.baseline, self.normalize_advantage = baseline, normalize_advantage
+        self.n_critic_updates, self.batch_size = n_critic_updates, batch_size
+        # sampling
         self.n_workers = usable_cores() if n_workers is None else n_workers
-        self.sampler_class = sampler_class
-        self.sampler_kwargs = sampler_kwargs or {}
+        self.sampler_class, self.sampler_kwargs = sampler_class, sampler_kwargs or {}
         self.skipped_updates = 0
         self._phases: list[PhaseBatch] = []
         self._progress_bar: MetaProgressBarCallback | None = None

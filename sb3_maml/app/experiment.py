@@ -326,6 +326,7 @@ def check_extension(out: Path, config: ExperimentConfig) -> None:
 def config_differences(there: ExperimentConfig, asked: ExperimentConfig) -> list[str]:
     """Each field in which two configurations differ, as ``"name: <there> there, <asked> asked"``.
 
+    >>> from sb3_maml.app.config import CONFIGS
     >>> config_differences(CONFIGS["paper"], dataclasses.replace(CONFIGS["paper"], iterations=40))
     ['iterations: 300 there, 40 asked']
     """

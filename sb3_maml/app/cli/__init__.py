@@ -178,7 +178,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``ml10-maml``: the exit status (0 done, 2 an error it explains, 3 a campaign left unfinished, 1 a reader of
     its output that went away, as ``ml10-maml campaign ... --dry-run | head`` does)."""
     try:
-        return _main(argv)
+        status = _main(argv)
+        sys.stdout.flush()  # what is still buffered for a reader that went away fails here, not at exit
+        return status
     except BrokenPipeError:  # the reader of stdout closed it: stop quietly, as shell tools do
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's flush at exit would fail again
         return 1

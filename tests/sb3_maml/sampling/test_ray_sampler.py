@@ -297,6 +297,32 @@ def slow_factory() -> gym.Env:
     return gym.wrappers.TimeLimit(Slow(), 10)
 
 
+def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(ray_environment: None) -> None:
+    ray.shutdown()  # this test needs a cluster of its own; the module's Ray restarts for later tests
+    reference, _ = in_process(200)
+    health = {"health_check_period_ms": 500, "health_check_failure_threshold": 2, "health_check_timeout_ms": 500}
+    cluster = Cluster(
+        initialize_head=True,
+        head_node_args={"num_cpus": 2, "include_dashboard": False, "_system_config": health},
+    )
+    try:
+        worker = cluster.add_node(num_cpus=1)
+        cluster.wait_for_nodes()
+        ray.init(address=cluster.address)
+        sampler = RaySampler(slow_factory, POLICY, 2, **QUARTER)
+        nodes = ray.get([actor.node_id.remote() for actor in sampler._actors])
+        assert sorted(nodes) == sorted([cluster.head_node.node_id, worker.node_id])  # spread over both
+        threading.Timer(0.5, cluster.remove_node, (worker,)).start()  # each block takes 2 s
+        rollouts, _ = collect(sampler, n_steps=200)
+        assert sampler.restarts == 1
+        assert ray.get([actor.node_id.remote() for actor in sampler._actors]) == [cluster.head_node.node_id] * 2
+        assert_same_rollouts(rollouts, reference)
+        sampler.close()
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+
+
 def comparable(infos: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """The infos with arrays as lists and without Monitor's wall-clock ``episode["t"]`` (where the env ran)."""
     out = []
@@ -411,32 +437,6 @@ def test_a_ray_that_a_sampler_started_is_shut_down_when_it_fails_to_start_or_is_
     collect(RaySampler(factory, POLICY, 1))
     gc.collect()
     assert not ray.is_initialized()
-
-
-def test_a_node_lost_mid_collection_leaves_the_run_going_on_the_remaining_node(ray_environment: None) -> None:
-    ray.shutdown()  # a cluster of its own: the last of the module, so that the module's Ray need not start again
-    reference, _ = in_process(200)
-    health = {"health_check_period_ms": 500, "health_check_failure_threshold": 2, "health_check_timeout_ms": 500}
-    cluster = Cluster(
-        initialize_head=True,
-        head_node_args={"num_cpus": 2, "include_dashboard": False, "_system_config": health},
-    )
-    try:
-        worker = cluster.add_node(num_cpus=1)
-        cluster.wait_for_nodes()
-        ray.init(address=cluster.address)
-        sampler = RaySampler(slow_factory, POLICY, 2, **QUARTER)
-        nodes = ray.get([actor.node_id.remote() for actor in sampler._actors])
-        assert sorted(nodes) == sorted([cluster.head_node.node_id, worker.node_id])  # spread over both
-        threading.Timer(0.5, cluster.remove_node, (worker,)).start()  # each block takes 2 s
-        rollouts, _ = collect(sampler, n_steps=200)
-        assert sampler.restarts == 1
-        assert ray.get([actor.node_id.remote() for actor in sampler._actors]) == [cluster.head_node.node_id] * 2
-        assert_same_rollouts(rollouts, reference)
-        sampler.close()
-    finally:
-        ray.shutdown()
-        cluster.shutdown()
 
 
 def test_importing_the_package_and_its_samplers_does_not_import_ray() -> None:

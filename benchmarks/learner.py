@@ -75,7 +75,8 @@ def main() -> None:
         model.policy.load_state_dict(state)
         th.manual_seed(0)  # the conjugate-gradient solver's start
         start = time.perf_counter()
-        _, _, improvement, kl = model.outer_step()
+        result = model.outer_step()
+        improvement, kl = result.improvement, result.kl
         seconds = time.perf_counter() - start
         return seconds, trust_region.flatten([p.detach().clone() for p in model.policy.parameters()]), (kl, improvement)
 

@@ -77,7 +77,7 @@ POINT_NAV_RUN = ExperimentConfig(
     max_episode_steps=10,
     eval_freq=1,
     eval_tasks=2,
-    eval_episodes=1,
+    eval_episodes_per_step=1,
     checkpoint_freq=1,
 )
 """An experiment of seconds: one iteration of 2 PointNav tasks x 1 episode of 10 steps."""

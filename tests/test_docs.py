@@ -39,7 +39,7 @@ SHRINK = {
     "num_inner_steps=3, n_tasks=20": "num_inner_steps=3, episodes_per_step=1, n_tasks=2",
     'reproduce(Path("runs/smoke"), CONFIGS["smoke"],': (
         'reproduce(Path("runs/smoke"), __import__("dataclasses").replace(CONFIGS["smoke"], iterations=1, '
-        "final_adaptation_steps=1),"
+        "final_num_inner_steps=1),"
     ),
     "num_evals=10)": "num_evals=1, adaptation_episodes=1, evaluation_episodes=1)",
     "meta_batch_size=10, max_episode_steps=150)": "meta_batch_size=10, max_episode_steps=30)",

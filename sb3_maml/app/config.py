@@ -57,10 +57,25 @@ PRESETS["metaworld_plus"] = {
     "normalize_advantage": "variance",
     "protocol": "metaworld_plus",
     "deterministic_eval": True,
-    "final_adaptation_steps": 1,
+    "final_num_inner_steps": 1,
     "final_test_tasks": 200,
 }
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
+
+
+RENAMED_FIELDS = {"eval_episodes": "eval_episodes_per_step", "final_adaptation_steps": "final_num_inner_steps"}
+"""Fields that records written before 2026-12-22 name otherwise: since then, the names of ``evaluate_adaptation``'s
+arguments (``episodes_per_step``, ``num_inner_steps``), one name per idea."""
+
+
+def with_current_names(record: dict[str, Any]) -> dict[str, Any]:
+    """A recorded configuration (``config.json``'s ``"config"``) with its fields under today's names
+    (:data:`RENAMED_FIELDS`).
+
+    >>> with_current_names({"eval_episodes": 10, "iterations": 300})
+    {'eval_episodes_per_step': 10, 'iterations': 300}
+    """
+    return {RENAMED_FIELDS.get(name, name): value for name, value in record.items()}
 
 
 @dataclass(frozen=True)
@@ -101,8 +116,8 @@ class ExperimentConfig:
     """Per-task advantage normalisation: True by the std, ``"variance"`` by the variance (Meta-World+'s), False none."""
     eval_freq: int = 10
     eval_tasks: int = 10
-    eval_episodes: int = 10
-    final_adaptation_steps: int = 3
+    eval_episodes_per_step: int = 10
+    final_num_inner_steps: int = 3
     final_test_tasks: int = 20
     final_train_tasks: int = 20
     checkpoint_freq: int = 10
@@ -126,8 +141,9 @@ class ExperimentConfig:
     def from_record(cls, record: dict[str, Any]) -> ExperimentConfig:
         """The configuration that a ``config.json`` or ``study_config.json`` recorded.
 
-        Fields added since it was written take their defaults, so that runs and studies started by an earlier
-        version are resumed, continued and aggregated as the configuration they were.
+        Fields added since it was written take their defaults and renamed ones are read under today's names
+        (:func:`with_current_names`), so that runs and studies started by an earlier version are resumed, continued
+        and aggregated as the configuration they were.
 
         >>> ExperimentConfig.from_record({"iterations": 5}) == dataclasses.replace(CONFIGS["paper"], iterations=5)
         True
@@ -135,6 +151,7 @@ class ExperimentConfig:
         :raises ValueError: naming the fields this version does not know (a record of a later version), or a
             recorded value that is out of range.
         """
+        record = with_current_names(record)
         unknown = sorted(set(record) - {f.name for f in dataclasses.fields(cls)})
         if unknown:
             raise ValueError(
@@ -253,7 +270,7 @@ CONFIGS: dict[str, ExperimentConfig] = {
         max_episode_steps=20,
         eval_freq=1,
         eval_tasks=5,
-        eval_episodes=1,
+        eval_episodes_per_step=1,
         final_test_tasks=5,
         final_train_tasks=10,
         checkpoint_freq=1,

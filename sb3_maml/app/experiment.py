@@ -110,7 +110,7 @@ def train(
         eval_freq=config.eval_freq,
         n_tasks=config.eval_tasks,
         num_inner_steps=config.reported_steps,
-        episodes_per_step=config.eval_episodes,
+        episodes_per_step=config.eval_episodes_per_step,
         seed=seed,
         deterministic=config.deterministic_eval,
         history_path=history_path,
@@ -144,15 +144,15 @@ def final_evaluation(
     include_train: bool = True,
     model_record: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Held-out adaptation over 0..``final_adaptation_steps`` steps, MAML and the untrained baseline, and
+    """Held-out adaptation over 0..``final_num_inner_steps`` steps, MAML and the untrained baseline, and
     adaptation on training tasks; written to ``out/final_evaluation.json``.
 
     :param model_record: what to record as ``model`` there, for a model evaluated outside its run directory
         (:func:`evaluated_model`)."""
     test_env = gym.make(config.eval_env, max_episode_steps=config.max_episode_steps)
     common: dict[str, Any] = {
-        "num_inner_steps": config.final_adaptation_steps,
-        "episodes_per_step": config.eval_episodes,
+        "num_inner_steps": config.final_num_inner_steps,
+        "episodes_per_step": config.eval_episodes_per_step,
         "n_tasks": config.final_test_tasks,
         "seed": seed,
         "deterministic": config.deterministic_eval,
@@ -173,7 +173,7 @@ def final_evaluation(
     logger.info(
         "final evaluation on %d held-out tasks, 0-%d steps",
         config.final_test_tasks,
-        config.final_adaptation_steps,
+        config.final_num_inner_steps,
     )
     results["test"] = _maml_and_baseline(model, test_env, common)
     if include_train:

@@ -23,6 +23,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from sb3_maml.app.config import with_current_names
 from sb3_maml.app.reporting.report import final_success
 from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.app.run_directory import CONFIG, RESULTS, VIDEOS
@@ -63,7 +64,7 @@ def hub_results(run_dir: str | Path) -> dict[str, Any]:
     """
     logs = RunLogs.read(Path(run_dir))
     ours = final_success(logs)
-    config = logs.config.get("config", {})
+    config = with_current_names(logs.config.get("config", {}))
     last = logs.progress[-1] if logs.progress else {}
     return {
         "post_adaptation_success_percent": {
@@ -73,7 +74,9 @@ def hub_results(run_dir: str | Path) -> dict[str, Any]:
         },
         "sources": ours["sources"],
         "protocol": PROTOCOL,
-        "adaptation": {k: config.get(k) for k in ("num_inner_steps", "inner_lr", "episodes_per_task", "eval_episodes")},
+        "adaptation": {
+            k: config.get(k) for k in ("num_inner_steps", "inner_lr", "episodes_per_task", "eval_episodes_per_step")
+        },
         "episode_length": config.get("max_episode_steps"),
         "reward_version": REWARD_VERSION,
         "iterations": int(float(last["time/iterations"])) if last.get("time/iterations") else 0,

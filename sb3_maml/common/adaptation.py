@@ -401,6 +401,21 @@ def stepped_names(params: Collection[str], adapt: Collection[str] | None = None)
     return [name for name in params if adapt is None or name in adapt]
 
 
+def check_policy_order(params: Collection[str], adapted: Sequence[str]) -> None:
+    """Refuse parameters whose adapted ones are not in the policy's order (``adapted``): learned step sizes' columns
+    follow it (:func:`stepped_names`).
+
+    >>> check_policy_order(["b", "w"], ["w", "b"])  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ValueError: the parameters must come in the policy's order (adapted_parameter_names): ...; got ['b', 'w']
+    """
+    if stepped_names(params, adapted) != list(adapted):
+        raise ValueError(
+            "the parameters must come in the policy's order (adapted_parameter_names): the learned step sizes' "
+            f"columns follow it; got {list(params)}"
+        )
+
+
 def initial_log_step_sizes(inner_lr: float, num_steps: int, n_stepped: int) -> th.Tensor:
     """Learned step sizes' starting point: every step size ``inner_lr``, as ``(num_steps, n_stepped)`` logarithms.
 

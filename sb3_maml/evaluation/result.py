@@ -82,7 +82,7 @@ class AdaptationResult:
             "success": self.success.tolist(),
             "episodes": self.episodes.tolist(),
             "episodes_per_step": self.episodes_per_step,
-            "adaptation_steps": self.num_inner_steps,
+            "num_inner_steps": self.num_inner_steps,
             "seed": self.seed,
             "deterministic": self.deterministic,
             "action_std": None if self.action_std is None else self.action_std.tolist(),
@@ -102,7 +102,8 @@ class AdaptationResult:
             "episodes_per_step",
             "seed",
             "deterministic",
-            "adaptation_steps",
+            "num_inner_steps",
+            "adaptation_steps",  # the same, in results written before 2026-12-22
             "by_family",
             "action_std",
             "mean_action_success",

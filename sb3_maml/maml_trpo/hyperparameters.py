@@ -32,6 +32,38 @@ UNUSED_ON_POLICY_ARGUMENTS: dict[str, Any] = {
 """SB3's ``OnPolicyAlgorithm`` arguments that MAML-TRPO has no use for (no entropy bonus, no joint loss, no gradient
 clipping, no gSDE): what ``MAMLTRPO`` passes for them."""
 
+SHARED_ON_POLICY_ARGUMENTS = (
+    "learning_rate",
+    "gamma",
+    "gae_lambda",
+    "stats_window_size",
+    "tensorboard_log",
+    "verbose",
+    "seed",
+    "device",
+)
+"""``MAMLTRPO``'s arguments that mean what they mean to SB3's ``OnPolicyAlgorithm``, and are handed to it as given."""
+
+
+def on_policy_arguments(args: dict[str, Any], spaces: tuple[type, ...]) -> dict[str, Any]:
+    """What ``MAMLTRPO`` hands SB3's ``OnPolicyAlgorithm.__init__`` besides the policy and the env, from its own
+    arguments ``args``: the shared ones as given, ``policy_kwargs`` over the paper's networks, ``n_steps`` 0 when it is
+    to come from the env's episode limit, the unused ones, and no networks yet (``_setup_model`` builds them).
+
+    >>> args = {**dict.fromkeys(SHARED_ON_POLICY_ARGUMENTS), "n_steps": None, "policy_kwargs": {"net_arch": [8]}}
+    >>> given = on_policy_arguments(args, ())
+    >>> given["policy_kwargs"]["net_arch"], given["policy_kwargs"]["activation_fn"].__name__, given["n_steps"]
+    ([8], 'Tanh', 0)
+    """
+    return {
+        **{name: args[name] for name in SHARED_ON_POLICY_ARGUMENTS},
+        **UNUSED_ON_POLICY_ARGUMENTS,
+        "n_steps": args["n_steps"] or 0,
+        "policy_kwargs": {**PAPER_POLICY_KWARGS, **(args["policy_kwargs"] or {})},
+        "supported_action_spaces": spaces,
+        "_init_setup_model": False,
+    }
+
 
 def reported_steps(num_inner_steps: int) -> int:
     """The inner steps after which a model trained with ``num_inner_steps`` is evaluated, filmed and reported by

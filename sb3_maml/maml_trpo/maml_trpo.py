@@ -21,18 +21,17 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_maml.common import adaptation
 from sb3_maml.common.adaptation import AdaptedTensors, InnerObjective, Params
 from sb3_maml.common.files import load_intact
-from sb3_maml.common.global_state import capture_rng_states, restore_rng_states, torch_threads
+from sb3_maml.common.global_state import torch_threads
 from sb3_maml.common.meta_env import check_meta_vec_env, check_waves, episode_limit, given_meta_env
 from sb3_maml.maml_trpo import persistence, progress, step_sizes
 from sb3_maml.maml_trpo.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch
 from sb3_maml.maml_trpo.hyperparameters import (
     PAPER_ITERATIONS,
-    PAPER_POLICY_KWARGS,
-    UNUSED_ON_POLICY_ARGUMENTS,
     check_hyperparameters,
+    on_policy_arguments,
     reported_steps,
 )
-from sb3_maml.maml_trpo.outer_step import trpo_outer_step
+from sb3_maml.maml_trpo.outer_step import OuterStepResult, trpo_outer_step
 from sb3_maml.maml_trpo.policies import MlpPolicy, XavierMlpPolicy
 from sb3_maml.maml_trpo.progress import MetaProgressBarCallback, StopTraining, with_progress_bar
 from sb3_maml.maml_trpo.task_stream import TaskStream
@@ -51,51 +50,40 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param env: a meta-env (``ml10_gym.protocol``): a registered id, an env (copied once per task), or a VecEnv of
         meta-envs (the tasks run in waves of its size, which must divide ``meta_batch_size``).
     :param meta_batch_size: tasks per meta-iteration.
-    :param episodes_per_task: episodes per task and phase; with ``n_steps=None``, ``n_steps`` is this times
-        the env's ``max_episode_steps``.
-    :param n_steps: steps per task and phase. Episodes that end early are followed by new ones, so a task
-        gets more episodes than ``episodes_per_task`` then; the steps per phase stay fixed.
+    :param episodes_per_task: episodes per task and phase (``n_steps=None``: this times the episode limit).
+    :param n_steps: steps per task and phase (fixed: an episode that ends early is followed by a new one).
     :param inner_lr: the inner step size ``alpha`` (with ``learn_inner_lr``: every learned step size's start).
-    :param num_inner_steps: inner policy-gradient steps per task; 0 trains the multi-task control (multi-task TRPO:
-        the same policy, baseline and outer step on the tasks' data, with no inner step), which can still be
-        evaluated after inner steps of size ``inner_lr``.
-    :param learn_inner_lr: meta-learn the inner step sizes with the initialisation (Meta-SGD, Li et al. 2017): one
-        positive step size per adapted parameter tensor and inner step (Antoniou et al. 2019), starting at
-        ``inner_lr`` (:attr:`inner_step_sizes`; why per tensor: docs/guide/options.md).
+    :param num_inner_steps: inner policy-gradient steps per task; 0 trains the multi-task control (the same outer
+        step on the tasks' data, no inner step), which can still be evaluated after steps of size ``inner_lr``.
+    :param learn_inner_lr: meta-learn a step size per adapted tensor and inner step (Meta-SGD, Li et al. 2017;
+        Antoniou et al. 2019), starting at ``inner_lr`` (:attr:`inner_step_sizes`; docs/guide/options.md).
     :param first_order: first-order MAML (the inner gradient is held constant in the outer step).
-    :param inner_objective: the inner loss the outer step differentiates through: ``"reinforce"`` (the paper's) or
-        ``"lvc"``, ProMP's low-variance curvature objective, whose second derivatives add the term of the inner
-        data's sampling distribution (:data:`~sb3_maml.common.adaptation.INNER_OBJECTIVES`); the inner step is the same.
-    :param adapted_tensors: which actor tensors the inner step adapts: ``"all"``, ``"head"`` (ANIL) or ``"body"``
-        (BOIL) (:data:`~sb3_maml.common.adaptation.ADAPTED_TENSORS`).
+    :param inner_objective: ``"reinforce"`` (the paper's) or ``"lvc"`` (ProMP's low-variance curvature: the same
+        step, with the inner data's sampling term in the meta-gradient).
+    :param adapted_tensors: the actor tensors the inner step adapts: ``"all"``, ``"head"`` (ANIL), ``"body"`` (BOIL).
     :param adapt_log_std: whether the inner step adapts the Gaussian policy's ``log_std``.
-    :param inequality_coef: TAML's inequality penalty (Jamal and Qi, 2019): the outer objective subtracts this times
-        the spread of the pre-update per-task returns, estimated by the policy gradient of each task's return
-        weighted by its standardised return (:func:`~sb3_maml.maml_trpo.outer_step.inequality_surrogate`), so that
-        the initialisation is not pushed to solve some tasks alone; 0 (the paper's) leaves it out.
+    :param inequality_coef: TAML's inequality penalty (Jamal and Qi, 2019) on the spread of the pre-update per-task
+        returns (:func:`~sb3_maml.maml_trpo.outer_step.inequality_surrogate`); 0 (the paper's) leaves it out.
     :param target_kl: the outer step's bound on the mean KL divergence ``delta``.
     :param cg_max_steps: conjugate-gradient iterations.
     :param cg_damping: damping added to the Fisher-vector products.
-    :param fisher_subsample: compute the Fisher-vector products on every k-th sample of each task in every phase,
-        the inner steps' Hessians included, at the adapted parameters of all samples
-        (:func:`~sb3_maml.maml_trpo.fisher.curvature_offsets`; OpenAI Baselines' TRPO uses every 5th); the gradient
-        and the line search keep every sample. 1 (the paper's) uses them all.
+    :param fisher_subsample: Fisher-vector products on every k-th sample of every phase, inner Hessians included,
+        at the full data's adapted parameters (:func:`~sb3_maml.maml_trpo.fisher.curvature_offsets`); the gradient
+        and the line search keep every sample. 1 (the paper's): all samples.
     :param line_search_shrinking_factor: step shrink factor of the backtracking line search.
     :param line_search_max_iter: candidate steps of the line search.
-    :param baseline: ``"value"`` (the policy's value network, fitted after each iteration), ``"linear"`` or
-        ``"fitted_value"`` (refitted on each task's or phase's data; see :mod:`sb3_maml.common.baselines`).
+    :param baseline: ``"value"`` (the value network, fitted after each iteration), ``"linear"`` or ``"fitted_value"``
+        (refitted on each task's or phase's data; :mod:`sb3_maml.common.baselines`).
     :param learning_rate: the value network's Adam learning rate (a float or a schedule).
     :param n_critic_updates: passes over the iteration's data when fitting the value network.
     :param batch_size: minibatch size of the value-network fit.
     :param gamma: discount factor.
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
-    :param normalize_advantage: normalise advantages per task (inner and outer steps): True divides them by their
-        standard deviation, ``"variance"`` by their variance, as Meta-World+'s MAML-TRPO does (its
-        ``metaworld-algorithms`` code), False leaves them as they are.
-    :param n_workers: sampler processes (default: the usable cores; 1, or a VecEnv that is not a DummyVecEnv:
-        this process). Rollouts do not depend on it (docs/guide/reproducibility.md says what does).
-    :param sampler_class: the sampling backend (:class:`sb3_maml.sampling.Sampler`, e.g.
-        :class:`~sb3_maml.sampling.RaySampler`); None: worker processes with ``n_workers`` > 1, else in-process.
+    :param normalize_advantage: per-task advantages divided by their std (True), ``"variance"`` (Meta-World+'s), or
+        not (False).
+    :param n_workers: sampler processes (default: the usable cores; 1: this process); rollouts do not depend on it.
+    :param sampler_class: the :class:`~sb3_maml.sampling.Sampler` (e.g. :class:`~sb3_maml.sampling.RaySampler`);
+        None: worker processes with ``n_workers`` > 1, else in-process.
     :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).
     :param use_sde: not supported (must be False); kept for SB3's signature.
     :param stats_window_size: episodes averaged in ``rollout/`` logs.
@@ -150,23 +138,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         _init_setup_model: bool = True,
     ) -> None:
         check_hyperparameters(locals())
-        super().__init__(
-            policy,
-            given_meta_env(env),  # type: ignore[arg-type]  # None when loading without an env
-            learning_rate=learning_rate,
-            n_steps=n_steps or 0,  # resolved from the env's episode limit in _setup_model
-            gamma=gamma,
-            gae_lambda=gae_lambda,
-            **UNUSED_ON_POLICY_ARGUMENTS,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs={**PAPER_POLICY_KWARGS, **(policy_kwargs or {})},
-            verbose=verbose,
-            seed=seed,
-            device=device,
-            _init_setup_model=False,
-            supported_action_spaces=(spaces.Box, spaces.Discrete),
-        )
+        on_policy = on_policy_arguments(locals(), (spaces.Box, spaces.Discrete))
+        super().__init__(policy, given_meta_env(env), **on_policy)  # type: ignore[arg-type]  # env None: a load
         # the inner step
         self.meta_batch_size, self.episodes_per_task = meta_batch_size, episodes_per_task
         self.inner_lr, self.num_inner_steps, self.learn_inner_lr = inner_lr, num_inner_steps, learn_inner_lr
@@ -215,8 +188,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     @property
     def sampler(self) -> Sampler:
-        """The backend that collects meta-batches on the training env, built on first use
-        (:func:`~sb3_maml.sampling.training_sampler` says which)."""
+        """The backend that collects meta-batches on the training env (:func:`~sb3_maml.sampling.training_sampler`)."""
         if self._sampler is None:
             assert self.env is not None, "the model has no env; pass one to load() or set_env()"
             self._sampler = training_sampler(
@@ -240,11 +212,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def collect_rollouts(
         self, env: VecEnv, callback: BaseCallback, rollout_buffer: RolloutBuffer | None, n_rollout_steps: int
     ) -> bool:
-        """Collect one meta-batch (pre-adaptation data, inner steps, post-adaptation data) into ``self._phases``,
-        one buffer per phase instead of SB3's single ``rollout_buffer``.
-
-        :return: False if a callback stopped training.
-        """
+        """Collect one meta-batch (pre-adaptation data, inner steps, post-adaptation data) into :attr:`phases`
+        instead of SB3's single ``rollout_buffer``; False if a callback stopped training."""
         start = time.perf_counter()
         self._phases = []
         for phase in range(self.num_inner_steps + 1):
@@ -281,40 +250,21 @@ class MAMLTRPO(OnPolicyAlgorithm):
         )
 
     def _inner_step(self, params: Params, phase: PhaseBatch, step: int = 0) -> Params:
-        """Inner step number ``step`` (from 0) per task on ``phase``:
-        :func:`~sb3_maml.common.adaptation.adapt_parameters`,
-        as in the outer step."""
-        log_sizes = None if self.log_inner_lr is None else self.log_inner_lr.detach()
-        if log_sizes is not None and adaptation.stepped_names(params, self._adapted_names) != self._adapted_names:
-            raise ValueError(
-                "the parameters must come in the policy's order (adapted_parameter_names): the learned step sizes' "
-                f"columns follow it; got {list(params)}"
-            )
-        return adaptation.adapt_parameters(
-            self.policy,
-            params,
-            [phase],
-            self.inner_lr,
-            False,
-            self._adapted_names,
-            log_sizes,
-            step,
-            self.inner_objective,
-        )[0]
+        """Inner step number ``step`` (from 0) per task on ``phase``, as the outer step takes it."""
+        sizes = None if self.log_inner_lr is None else self.log_inner_lr.detach()
+        args = (self.inner_lr, False, self._adapted_names, sizes, step, self.inner_objective)
+        return adaptation.adapt_parameters(self.policy, params, [phase], *args)[0]
 
     def adapt(self, rollouts: Rollouts, params: Params | None = None, step: int = 0) -> Params:
-        """One inner step per task on ``rollouts`` (collected with ``params``, default: the current policy).
-
-        :param step: which inner step this is (0 for the first): with ``learn_inner_lr``, each step has its own
-            learned sizes (steps past the trained ones use the last step's).
-        :return: the adapted parameters, batched over the rollouts' tasks; see :meth:`adapted_policy`."""
-        if params is None:
-            params = self.initial_parameters(rollouts.n_tasks)
+        """One inner step per task on ``rollouts`` (collected with ``params``, default: the current policy), number
+        ``step`` (0 for the first; learned sizes are per step): the tasks' parameters (:meth:`adapted_policy`)."""
+        params = self.initial_parameters(rollouts.n_tasks) if params is None else params
+        if self.learn_inner_lr:  # the learned sizes' columns follow the policy's order
+            adaptation.check_policy_order(params, self._adapted_names)
         return self._finite_or_previous(self._inner_step(params, self._phase_batch(rollouts), step), params)
 
     def _finite_or_previous(self, adapted: Params, previous: Params) -> Params:
-        """The adapted parameters, except for tasks where a step gave non-finite values: those keep the
-        previous ones (and the count goes to ``train/skipped_updates``), so no NaN ever acts in an env."""
+        """The adapted parameters, but the previous ones for tasks whose step is not finite (counted as skipped)."""
         params, bad = adaptation.finite_or_previous(adapted, previous)
         self._skipped(bad, f"{bad} task(s) got non-finite adapted parameters; they keep the previous ones")
         return params
@@ -335,25 +285,22 @@ class MAMLTRPO(OnPolicyAlgorithm):
         # Sampler workers wait during the outer step: the learner may use their cores.
         threads = usable_cores() if self.sampler.parallel else th.get_num_threads()
         with torch_threads(threads):
-            accepted, steps, improvement, new_kl = self.outer_step()
+            result = self.outer_step()
         value_loss = self._fit_value_function() if self.baseline == "value" else None
         self._n_updates += 1
         std = th.exp(self.policy.log_std).mean().item() if hasattr(self.policy, "log_std") else None
         sizes = self.inner_step_sizes if self.log_inner_lr is not None else None
-        row = {"kl": new_kl, "surrogate_improvement": improvement, "line_search_steps": steps}
-        row |= {"line_search_success": float(accepted), "skipped_updates": self.skipped_updates}
-        progress.record_train(self.logger, row, value_loss, std, sizes, self._n_updates, time.perf_counter() - start)
+        progress.record_train(self.logger, result, self.skipped_updates, value_loss, std, sizes, self._n_updates)
+        self.logger.record("time/optimize_s", time.perf_counter() - start)
         self._phases = []  # frees the meta-batch; nothing in the policy holds a graph
 
     @property
     def phases(self) -> tuple[PhaseBatch, ...]:
-        """The meta-batch collected last, one :class:`~sb3_maml.maml_trpo.advantages.PhaseBatch` per phase (before
-        adaptation, then after each inner step): what :meth:`train` steps on, and frees."""
+        """The meta-batch collected last (a :class:`PhaseBatch` per phase): what :meth:`train` steps on, and frees."""
         return tuple(self._phases)
 
-    def outer_step(self) -> tuple[bool, int, float, float]:
-        """The trust-region step on :attr:`phases` (what :meth:`train` takes before fitting the value network);
-        returns (accepted, candidates tried, surrogate improvement, KL)."""
+    def outer_step(self) -> OuterStepResult:
+        """The trust-region step on :attr:`phases`: what :meth:`train` takes before fitting the value network."""
         result = trpo_outer_step(
             self.policy,
             self._actor_names,
@@ -371,14 +318,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
             inner_objective=self.inner_objective,
             inequality_coef=self.inequality_coef,
         )
-        self._skipped(
-            result.left_out,
-            f"{result.left_out} task(s) left out of the outer step: their recomputed adaptation is not finite",
-        )
-        self._skipped(
-            int(bool(result.skipped)), f"MAML-TRPO skipped an outer step, parameters unchanged: {result.skipped}"
-        )
-        return result.accepted, result.steps, result.improvement, result.kl
+        for count, message in result.skipped_updates():
+            self._skipped(count, message)
+        return result
 
     def _fit_value_function(self) -> float:
         self._update_learning_rate(self.policy.optimizer)
@@ -397,17 +339,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfMAMLTRPO:
-        """Meta-train until ``total_timesteps`` env steps (pre- and post-adaptation) have been taken.
+        """Meta-train until ``total_timesteps`` env steps (every phase's) have been taken; default the paper's 300
+        meta-iterations (18,000,000 at the paper's configuration).
 
-        :param total_timesteps: env steps to train for; default the paper's 300 meta-iterations
-            (``300 * steps_per_iteration``, 18,000,000 at the paper's configuration).
-
-        Each log row is one whole meta-iteration; ``time/iterations`` counts outer steps over the model's life (it
-        continues after a resume). A callback ends it early by returning False from ``on_step`` (mid-iteration: the
-        iteration is dropped) or by raising :class:`~sb3_maml.maml_trpo.progress.StopTraining` when an iteration
-        starts (between two iterations: the state is an uninterrupted run's). After an exception (Ctrl-C too) the
-        progress bar is closed and the sampler's workers stopped; calling ``learn`` again continues from the last
-        complete iteration.
+        Each log row is one meta-iteration; ``time/iterations`` counts outer steps over the model's life. A callback
+        ends it by returning False from ``on_step`` (the iteration is dropped) or by raising
+        :class:`~sb3_maml.maml_trpo.progress.StopTraining` when an iteration starts (the state is then an
+        uninterrupted run's). After an exception (Ctrl-C too) ``learn`` continues from the last complete iteration.
         """
         if total_timesteps is None:
             total_timesteps = PAPER_ITERATIONS * self.steps_per_iteration
@@ -444,7 +382,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     @property
     def actor_parameter_names(self) -> tuple[str, ...]:
-        """The policy's actor parameters (what the inner and outer steps move), in the policy's order."""
+        """The actor parameters (what the inner and outer steps move), in the policy's order."""
         return tuple(self._actor_names)
 
     @property
@@ -454,9 +392,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
 
     @property
     def inner_step_sizes(self) -> list[dict[str, float]]:
-        """The inner step sizes of each inner step, per adapted parameter (``inner_lr`` for all unless
-        ``learn_inner_lr``; the multi-task control, trained with none, lists the one step it is evaluated after);
-        evaluations with more steps than were trained use the last step's."""
+        """Each inner step's sizes per adapted parameter (``inner_lr`` unless ``learn_inner_lr``; the multi-task
+        control lists the one step it is evaluated after); steps past the trained ones use the last step's."""
         return step_sizes.step_sizes_by_name(
             self.log_inner_lr, self._adapted_names, self.inner_lr, reported_steps(self.num_inner_steps)
         )
@@ -469,8 +406,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
     @property
     def reported_steps(self) -> int:
         """The inner steps a model is evaluated, filmed and reported after by default: its ``num_inner_steps``, or 1
-        for the multi-task control (trained with none; :attr:`ExperimentConfig.reported_steps
-        <sb3_maml.app.config.ExperimentConfig.reported_steps>` is the same rule for a configuration)."""
+        for the multi-task control (:func:`~sb3_maml.maml_trpo.hyperparameters.reported_steps`)."""
         return reported_steps(self.num_inner_steps)
 
     @property
@@ -479,17 +415,14 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return self.meta_batch_size * self.n_steps * (self.num_inner_steps + 1)
 
     def sample_tasks(self, n_tasks: int | None = None) -> list[Any]:
-        """Draw tasks (default ``meta_batch_size``) from the training env's task distribution
-        (:meth:`TaskStream.tasks <sb3_maml.maml_trpo.task_stream.TaskStream.tasks>`: a copy of the env that is never
-        stepped,
-        seeded once with the model's seed; for a VecEnv that is not a DummyVecEnv, its first sub-env)."""
+        """Draw tasks (default ``meta_batch_size``) from the training env's task distribution, from the model's own
+        stream (:meth:`TaskStream.tasks <sb3_maml.maml_trpo.task_stream.TaskStream.tasks>`)."""
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
         return self._task_stream.tasks(n_tasks or self.meta_batch_size, self.env)
 
     def evaluation_seed(self, arm: str = "model") -> int:
-        """The next evaluation seed of ``arm`` (``"model"`` or ``"untrained_baseline"``), from a stream of the model's
-        own (:meth:`TaskStream.evaluation_seed <sb3_maml.maml_trpo.task_stream.TaskStream.evaluation_seed>`): evaluating
-        changes no training."""
+        """The next evaluation seed of ``arm`` (``"model"`` or ``"untrained_baseline"``), from a stream of the
+        model's own (:class:`~sb3_maml.maml_trpo.task_stream.TaskStream`): evaluating changes no training."""
         return self._task_stream.evaluation_seed(arm)
 
     def initial_parameters(self, n_tasks: int) -> Params:
@@ -502,16 +435,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return adaptation.adapted_policy(self.policy, {name: p[task_index] for name, p in params.items()})
 
     def reinitialise(self, seed: int) -> None:
-        """Rebuild the networks as at construction, from ``seed`` (the task stream stays the model's): the untrained
-        baseline of an evaluation."""
+        """Rebuild the networks as at construction from ``seed``, keeping the task stream: an untrained baseline."""
         self.seed = seed
         self._setup_model()
 
     def collect_meta_batch(self, callback: MaybeCallback = None) -> tuple[PhaseBatch, ...]:
-        """Collect one meta-batch outside :meth:`learn` (to inspect it, or to time :meth:`train` on it): the logger
-        and callbacks are set up as ``learn`` sets them up, the env steps count towards ``num_timesteps``.
-
-        :return: the phases :meth:`train` steps on (empty if a callback stopped the collection)."""
+        """Collect one meta-batch outside :meth:`learn`, set up as ``learn`` sets it up (to inspect it, or to time
+        :meth:`train` on it); returns the phases :meth:`train` steps on (empty if a callback stopped it)."""
         assert self.env is not None, "the model has no env; pass one to load() or set_env()"
         _, callback = self._setup_learn(self.steps_per_iteration, callback, reset_num_timesteps=False)
         if not self.collect_rollouts(self.env, callback, None, self.n_steps):
@@ -523,8 +453,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return state_dicts, [*variables, step_sizes.VARIABLE] if self.log_inner_lr is not None else variables
 
     def get_parameters(self) -> dict[str, dict]:
-        """SB3's ``get_parameters``, with the learned inner step sizes as ``{"log_inner_lr": {"log_inner_lr": t}}``
-        when the model learns them, so that ``set_parameters(other.get_parameters())`` carries them too."""
+        """SB3's ``get_parameters``, with learned inner step sizes as ``{"log_inner_lr": {"log_inner_lr": t}}``."""
         return persistence.with_step_sizes(super().get_parameters(), self.log_inner_lr)
 
     def set_parameters(
@@ -533,12 +462,10 @@ class MAMLTRPO(OnPolicyAlgorithm):
         exact_match: bool = True,
         device: th.device | str = "auto",
     ) -> None:
-        """SB3's ``set_parameters``; from a saved file or a :meth:`get_parameters` dict it also restores learned inner
-        step sizes (SB3 restores only the state dicts, and the step sizes are a saved PyTorch variable, as SAC's
-        ``log_ent_coef``). Their fit is checked first, so a refused source changes nothing.
+        """SB3's ``set_parameters``, restoring learned inner step sizes too (a saved PyTorch variable, as SAC's
+        ``log_ent_coef``, which SB3 leaves out), checked first: a refused source changes nothing.
 
-        :raises ValueError: if the source has learned step sizes and this model adapts with a fixed ``inner_lr``,
-            or if they have another shape (other inner steps or adapted tensors)."""
+        :raises ValueError: for learned step sizes into a model with a fixed ``inner_lr``, or of another shape."""
         saved, given = persistence.split_parameters(load_path_or_dict, device)
         step_sizes.check_fit(saved, self.log_inner_lr, self.inner_lr)
         super().set_parameters(given, exact_match, device)
@@ -546,13 +473,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self.log_inner_lr.data = saved.detach().to(self.log_inner_lr.device).clone()
 
     def save(self, path: str | pathlib.Path | io.BufferedIOBase, exclude: Any = None, include: Any = None) -> None:
-        """SB3's ``save``, plus every random state training draws from, so that a loaded model continues
-        exactly as the saved one would have (torch, numpy and Python's generators; the task stream is an attribute)."""
-        self._rng_states = capture_rng_states()  # pickled with the model's attributes, taken off again after
-        try:
+        """SB3's ``save``, plus the random states training draws from: a loaded model goes on as this one would."""
+        with persistence.rng_states_saved_with(self):
             super().save(path, exclude, include)
-        finally:
-            del self._rng_states
 
     @classmethod
     def load(
@@ -565,15 +488,12 @@ class MAMLTRPO(OnPolicyAlgorithm):
         force_reset: bool = True,
         **kwargs: Any,
     ) -> SelfMAMLTRPO:
-        """Load a model, as SB3's ``load``, with a clear error for a truncated or corrupted file
-        (:func:`~sb3_maml.common.files.load_intact`); ``env`` may also be a registered id, as in the constructor.
-        The random states it was saved with are restored (SB3's load reseeds them)."""
+        """SB3's ``load``, with a clear error for a damaged file and ``env`` also a registered id; the random states
+        it was saved with are restored (SB3's load reseeds them)."""
         persistence.refuse_a_fixed_step_for_learned_sizes(path, kwargs)
         model = load_intact(
             super().load, path, given_meta_env(env), device, custom_objects, print_system_info, force_reset, **kwargs
         )
         step_sizes.check_shape(model.log_inner_lr, model.num_inner_steps, len(model._adapted_names), path)
-        states = model.__dict__.pop("_rng_states", None)  # a model saved without them: as is
-        if states is not None:
-            restore_rng_states(states)
+        persistence.restore_rng_states_saved_with(model)
         return model

@@ -45,6 +45,12 @@ class OuterStepResult:
     skipped: str = ""  # why no step was tried (non-finite numbers), if so
     left_out: int = 0  # tasks left out because their recomputed adaptation was not finite
 
+    def skipped_updates(self) -> list[tuple[int, str]]:
+        """(count, warning) of each kind of update the step skipped: tasks left out, the step itself."""
+        tasks = f"{self.left_out} task(s) left out of the outer step: their recomputed adaptation is not finite"
+        step = f"MAML-TRPO skipped an outer step, parameters unchanged: {self.skipped}"
+        return [(self.left_out, tasks), (int(bool(self.skipped)), step)]
+
 
 STEP_SIZE_NAME = "inner_log_step_sizes"
 """The name of the learned step sizes' entry in the outer step's parameters (not a parameter of the policy)."""

@@ -10,14 +10,39 @@ model), the learned inner step sizes (a saved PyTorch variable, as SAC's ``log_e
 
 from __future__ import annotations
 
+import contextlib
 import io
 import pathlib
+from collections.abc import Iterator
 from typing import Any
 
 import torch as th
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from sb3_maml.common.global_state import capture_rng_states, restore_rng_states
 from sb3_maml.maml_trpo import step_sizes
+
+RNG_STATES = "_rng_states"
+"""The attribute that carries the global random states in a saved model's data (set only while it is saved)."""
+
+
+@contextlib.contextmanager
+def rng_states_saved_with(model: Any) -> Iterator[None]:
+    """Within the block, ``model`` carries the global random states as an attribute, which SB3's ``save`` pickles
+    with the others: torch's, NumPy's and Python's generators (the task stream is an attribute already)."""
+    setattr(model, RNG_STATES, capture_rng_states())
+    try:
+        yield
+    finally:
+        delattr(model, RNG_STATES)
+
+
+def restore_rng_states_saved_with(model: Any) -> None:
+    """Put back the random states a loaded ``model`` was saved with (:func:`rng_states_saved_with`), and take them
+    off it; a model saved without them leaves the generators as they are."""
+    states = model.__dict__.pop(RNG_STATES, None)
+    if states is not None:
+        restore_rng_states(states)
 
 
 def with_step_sizes(params: dict[str, dict], log_inner_lr: th.Tensor | None) -> dict[str, dict]:

@@ -12,6 +12,7 @@ from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_maml.maml_trpo.advantages import PhaseBatch, meta_statistics
+from sb3_maml.maml_trpo.outer_step import OuterStepResult
 
 
 def record_collection(logger: Logger, phases: Sequence[PhaseBatch], seconds: float, restarts: int) -> None:
@@ -27,17 +28,20 @@ def record_collection(logger: Logger, phases: Sequence[PhaseBatch], seconds: flo
 
 def record_train(
     logger: Logger,
-    row: dict[str, float],
+    result: OuterStepResult,
+    skipped_updates: int,
     value_loss: float | None,
     std: float | None,
     step_sizes: list[dict[str, float]] | None,
     n_updates: int,
-    seconds: float,
 ) -> None:
-    """The outer step's rows (``train/``: its KL, surrogate improvement, line search; the value loss with a value
-    baseline, the Gaussian's mean std, learned step sizes per step and tensor) and its time."""
-    for key, value in row.items():
-        logger.record(f"train/{key}", value)
+    """The outer step's rows (``train/``: its KL, surrogate improvement, line search, the updates skipped so far; the
+    value loss with a value baseline, the Gaussian's mean std, learned step sizes per step and tensor)."""
+    logger.record("train/kl", result.kl)
+    logger.record("train/surrogate_improvement", result.improvement)
+    logger.record("train/line_search_steps", result.steps)
+    logger.record("train/line_search_success", float(result.accepted))
+    logger.record("train/skipped_updates", skipped_updates)
     if value_loss is not None:
         logger.record("train/value_loss", value_loss)
     if std is not None:
@@ -46,7 +50,6 @@ def record_train(
         for name, size in sizes.items():
             logger.record(f"train/inner_lr/{step}/{name}", size, exclude="stdout")
     logger.record("train/n_updates", n_updates, exclude="tensorboard")
-    logger.record("time/optimize_s", seconds)
 
 
 class StopTraining(Exception):  # a signal to learn, not an error

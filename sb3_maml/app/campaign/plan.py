@@ -9,7 +9,7 @@ A plan is one file a user writes and commits (``docs/runs/<page>/plan.toml`` for
 
     [evaluation]                   # the final evaluation of every run, alike for all arms
     protocol = "ours"
-    final_adaptation_steps = 3
+    final_num_inner_steps = 3
     final_test_tasks = 20
     final_train_tasks = 20
 
@@ -56,7 +56,7 @@ __all__ = ["EVALUATION_FIELDS", "Arm", "Plan", "PlanError", "RunSpec", "load_pla
 
 EVALUATION_FIELDS = (
     "protocol",
-    "final_adaptation_steps",
+    "final_num_inner_steps",
     "final_test_tasks",
     "final_train_tasks",
     "deterministic_eval",

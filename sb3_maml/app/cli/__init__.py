@@ -147,8 +147,8 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
         "study of both splits (default: held-out tasks only)",
     )
     for flag, default, what in (
-        ("--adaptation-steps", paper.final_adaptation_steps, "gradient steps"),
-        ("--episodes", paper.eval_episodes, "episodes per task and step"),
+        ("--num-inner-steps", paper.final_num_inner_steps, "inner steps"),
+        ("--episodes-per-step", paper.eval_episodes_per_step, "episodes per task and step"),
         ("--tasks", paper.final_test_tasks, "held-out tasks"),
     ):
         evaluate.add_argument(flag, type=POSITIVE_INT, default=default, help=f"{what} (default {default}, the paper's)")
@@ -261,8 +261,8 @@ def _evaluate(args: argparse.Namespace) -> None:
         CONFIGS["paper"],
         eval_env=args.env,
         env=args.train_env or args.env,
-        final_adaptation_steps=args.adaptation_steps,
-        eval_episodes=args.episodes,
+        final_num_inner_steps=args.num_inner_steps,
+        eval_episodes_per_step=args.episodes_per_step,
         final_test_tasks=args.tasks,
         final_train_tasks=args.train_tasks or CONFIGS["paper"].final_train_tasks,
         max_episode_steps=args.max_episode_steps,

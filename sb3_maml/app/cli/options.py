@@ -163,9 +163,10 @@ def training_options(
         "--eval-tasks", type=POSITIVE_INT, help=f"held-out tasks per evaluation (default {paper.eval_tasks})"
     )
     group.add_argument(
-        "--eval-episodes",
+        "--eval-episodes-per-step",
         type=POSITIVE_INT,
-        help=f"episodes per held-out task and adaptation step in those evaluations (default {paper.eval_episodes})",
+        help="episodes per held-out task before each inner step and after the last in those evaluations "
+        f"(default {paper.eval_episodes_per_step})",
     )
     evaluation_mode_options(group, default=None)
     protocol_option(group, default=None)

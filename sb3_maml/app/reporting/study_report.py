@@ -123,7 +123,7 @@ def evaluation_settings(run: RunLogs) -> dict[str, Any]:
         if result:
             settings[f"{split} tasks"] = len(result.get("task_names", []))
             settings[f"{split} episodes per inner step"] = result.get("episodes_per_step")
-            settings[f"{split} inner steps"] = result.get("adaptation_steps")
+            settings[f"{split} inner steps"] = result.get("num_inner_steps", result.get("adaptation_steps"))
     return settings
 
 

@@ -16,7 +16,7 @@ For ``--algo maml_trpo`` it also
 The zoo's ``enjoy`` and ``record_video`` run through it too (``python -m sb3_maml.app.zoo enjoy ...``,
 ``python -m sb3_maml.app.zoo record_video ...``, with their usual options). For ``--algo maml_trpo`` a meta-learned
 policy is shown *after adaptation*, as ``ml10-maml video`` does: each of the zoo's envs gets a task of its own
-(drawn from ``--env`` with ``--seed``), the model adapts to it with its inner step (``--adaptation-steps K``,
+(drawn from ``--env`` with ``--seed``), the model adapts to it with its inner step (``--num-inner-steps K``,
 default the model's ``reported_steps``, 1 for the multi-task control; 0 shows the meta-learned initialisation,
 before adaptation) on sampled
 episodes of a separate env, and the zoo then acts with the adapted policy on that task. A log line says which.
@@ -185,7 +185,7 @@ class _Adaptation:
         Sampling(n_workers=1).apply(model)  # a few tasks: in this process
         steps = model.reported_steps if self.steps is None else self.steps
         if steps == 0:
-            logger.info("maml_trpo acts before adaptation: the meta-learned initialisation (--adaptation-steps 0)")
+            logger.info("maml_trpo acts before adaptation: the meta-learned initialisation (--num-inner-steps 0)")
             return AdaptedAgent([model.policy] * len(self.tasks))
         adapt_env = gym.make(self.env_id, **self.env_kwargs)
         try:
@@ -194,7 +194,7 @@ class _Adaptation:
             adapt_env.close()
         logger.info(
             "maml_trpo acts after %d inner step(s) on each env's task (%s), adapted on %d sampled episode(s) per "
-            "step from seed %d (--adaptation-steps 0: before adaptation)",
+            "step from seed %d (--num-inner-steps 0: before adaptation)",
             steps,
             ", ".join(map(_describe, self.tasks)),
             model.episodes_per_task,
@@ -216,9 +216,9 @@ def _act_after_adaptation(arguments: list[str]) -> list[str]:
     from sb3_maml.app.cli.options import NON_NEGATIVE_INT
 
     parser = argparse.ArgumentParser(prog=f"{sys.executable} -m sb3_maml.app.zoo", add_help=False)
-    parser.add_argument("--adaptation-steps", type=NON_NEGATIVE_INT, default=None)
+    parser.add_argument("--num-inner-steps", type=NON_NEGATIVE_INT, default=None)
     options, rest = parser.parse_known_args(arguments)
-    adaptation = _Adaptation(options.adaptation_steps)
+    adaptation = _Adaptation(options.num_inner_steps)
 
     import rl_zoo3.enjoy
     import rl_zoo3.utils

@@ -21,7 +21,7 @@ from tests.fresh_home import new_user_environment
 REPOSITORY = Path(__file__).resolve().parents[3]
 TINY_OPTIONS = (
     'env = "MAML-PointNav-v0", eval_env = "MAML-PointNav-v0", meta_batch_size = 2, episodes_per_task = 1, '
-    "max_episode_steps = 10, eval_freq = 2, eval_tasks = 2, eval_episodes = 1, checkpoint_freq = 2"
+    "max_episode_steps = 10, eval_freq = 2, eval_tasks = 2, eval_episodes_per_step = 1, checkpoint_freq = 2"
 )
 PLAN = f"""
 description = "two arms x two seeds, and one arm's runs continued"
@@ -29,7 +29,7 @@ base = "smoke"
 reference = "multitask-own-step"
 
 [evaluation]
-final_adaptation_steps = 1
+final_num_inner_steps = 1
 final_test_tasks = 2
 final_train_tasks = 2
 

@@ -82,9 +82,9 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
         str(smoke_run / "model.zip"),
         "--out",
         str(out),
-        "--adaptation-steps",
+        "--num-inner-steps",
         "1",
-        "--episodes",
+        "--episodes-per-step",
         "1",
         "--tasks",
         "5",
@@ -103,7 +103,7 @@ def test_evaluate_a_saved_model(smoke_run: Path, tmp_path: Path) -> None:
 
 
 def test_evaluate_with_inner_lr_adapts_with_that_fixed_step_and_records_it(smoke_run: Path, tmp_path: Path) -> None:
-    common = ["--adaptation-steps", "1", "--episodes", "1", "--tasks", "2", "--max-episode-steps", "10"]
+    common = ["--num-inner-steps", "1", "--episodes-per-step", "1", "--tasks", "2", "--max-episode-steps", "10"]
     finals = {}
     for inner_lr in (None, "0.1", "0.001"):
         out = tmp_path / f"eval-{inner_lr}"
@@ -118,7 +118,7 @@ def test_evaluate_with_inner_lr_adapts_with_that_fixed_step_and_records_it(smoke
     assert not np.array_equal(after, np.asarray(finals["0.1"]["test"]["maml"]["returns"])[:, 1])  # another step
 
 
-SMOKE_EVALUATION = ["--adaptation-steps", "3", "--episodes", "1", "--tasks", "5", "--max-episode-steps", "20"]
+SMOKE_EVALUATION = ["--num-inner-steps", "3", "--episodes-per-step", "1", "--tasks", "5", "--max-episode-steps", "20"]
 """``ml10-maml evaluate``'s options for the smoke configuration's final evaluation (CONFIGS["smoke"])."""
 
 
@@ -223,10 +223,10 @@ def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given()
 
     paper = CONFIGS["paper"]
     args = build_parser().parse_args(["evaluate", "m.zip", "--out", "x"])
-    assert (args.env, args.adaptation_steps, args.episodes, args.tasks, args.max_episode_steps) == (
+    assert (args.env, args.num_inner_steps, args.episodes_per_step, args.tasks, args.max_episode_steps) == (
         paper.eval_env,
-        paper.final_adaptation_steps,
-        paper.eval_episodes,
+        paper.final_num_inner_steps,
+        paper.eval_episodes_per_step,
         paper.final_test_tasks,
         paper.max_episode_steps,
     )

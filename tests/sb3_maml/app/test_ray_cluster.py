@@ -137,11 +137,11 @@ def test_the_guide_head_node_recipe_starts_in_a_fresh_home_and_runs_a_campaign_b
     env = head_node
     options = (
         'env = "MAML-PointNav-v0", eval_env = "MAML-PointNav-v0", meta_batch_size = 2, episodes_per_task = 1, '
-        "max_episode_steps = 10, eval_freq = 2, eval_tasks = 2, eval_episodes = 1, checkpoint_freq = 2"
+        "max_episode_steps = 10, eval_freq = 2, eval_tasks = 2, eval_episodes_per_step = 1, checkpoint_freq = 2"
     )
     plan = tmp_path / "plan.toml"
     plan.write_text(
-        f'base = "smoke"\n[evaluation]\nfinal_adaptation_steps = 1\nfinal_test_tasks = 2\nfinal_train_tasks = 2\n'
+        f'base = "smoke"\n[evaluation]\nfinal_num_inner_steps = 1\nfinal_test_tasks = 2\nfinal_train_tasks = 2\n'
         f'[[arm]]\nname = "a"\nseeds = [0, 1]\niterations = 2\noptions = {{ {options} }}\n'
     )
     campaign = [

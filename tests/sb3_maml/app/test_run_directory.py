@@ -120,3 +120,17 @@ def test_without_tensorboard_a_run_and_its_resume_log_to_progress_csv_alone(
     assert main(["train", "--resume", str(tmp_path), "--no-progress-bar", "--n-workers", "1"]) == 0
     rows = (tmp_path / "progress.csv").read_text().splitlines()
     assert len(rows) == 3 and not list(tmp_path.glob("events.out.tfevents.*"))  # a header and two iterations
+
+
+def test_a_run_recorded_under_the_fields_earlier_names_resumes_as_the_configuration_it_was(tmp_path: Path) -> None:
+    from sb3_maml.app.config import RENAMED_FIELDS
+    from sb3_maml.app.experiment import load_run
+
+    train(tmp_path, POINT_NAV, progress_bar=False, sampling=Sampling(n_workers=1))
+    record = json.loads((tmp_path / "config.json").read_text())
+    for old, new in RENAMED_FIELDS.items():  # as runs before 2026-12-22 wrote it
+        record["config"][old] = record["config"].pop(new)
+    (tmp_path / "config.json").write_text(json.dumps(record))
+    assert load_run(tmp_path)[0] == POINT_NAV
+    assert main(["train", "--resume", str(tmp_path), "--iterations", "2", "--n-workers", "1", "--no-progress-bar"]) == 0
+    assert load_run(tmp_path)[0].iterations == 2

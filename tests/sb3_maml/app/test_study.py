@@ -22,7 +22,7 @@ from sb3_maml.app.study import STUDY_CONFIG, check_seed_run, plan, seed_state, s
 from sb3_maml.evaluation import AdaptationResult
 from tests.fresh_home import new_user_environment
 
-CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_adaptation_steps=1))
+CONFIG = dataclasses.asdict(dataclasses.replace(CONFIGS["smoke"], final_num_inner_steps=1))
 
 # Success of each task (rows) after 0 and 1 adaptation steps (columns), per seed; two tasks per family.
 TEST_SUCCESS = {

@@ -14,7 +14,7 @@ from tests.helpers import POINT_NAV_RUN
 
 def test_a_run_reports_its_training_gap_and_evaluates_the_checkpoint_its_rule_chooses(tmp_path: Path) -> None:
     config = dataclasses.replace(
-        POINT_NAV_RUN, iterations=6, checkpoint_freq=1, checkpoint_choice=True, final_adaptation_steps=1
+        POINT_NAV_RUN, iterations=6, checkpoint_freq=1, checkpoint_choice=True, final_num_inner_steps=1
     )
     results = reproduce(tmp_path, config, progress_bar=False, video=False, sampling=Sampling(n_workers=1))
     gap = results["training_gap"]

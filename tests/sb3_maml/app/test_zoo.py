@@ -147,7 +147,7 @@ def test_zoo_enjoy_acts_with_the_policy_adapted_to_its_envs_task_or_before_adapt
     }
     assert not np.isclose(expected["after"], expected["before"])  # the inner step changes what is shown
 
-    for when, extra in (("after", []), ("before", ["--adaptation-steps", "0"])):
+    for when, extra in (("after", []), ("before", ["--num-inner-steps", "0"])):
         args = ["--env", "MAML-PointNav-v0", "-f", str(logs), "-n", "100", "--no-render", *extra]
         out = zoo("enjoy", *args, cwd=tmp_path)
         assert f"maml_trpo acts {when}" in out.stderr
@@ -175,6 +175,6 @@ def test_zoo_record_video_films_a_maml_trpo_model_after_adaptation(tmp_path: Pat
 
 def test_a_negative_number_of_adaptation_steps_is_refused_with_the_reason(capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit) as exited:
-        main(["enjoy", "--algo", "maml_trpo", "--env", "ML10-train-v0", "--adaptation-steps", "-1"])
+        main(["enjoy", "--algo", "maml_trpo", "--env", "ML10-train-v0", "--num-inner-steps", "-1"])
     assert exited.value.code == 2
-    assert "--adaptation-steps: must be >= 0, got -1" in capsys.readouterr().err
+    assert "--num-inner-steps: must be >= 0, got -1" in capsys.readouterr().err

@@ -227,5 +227,5 @@ def test_parameters_out_of_the_policy_order_are_refused_with_learned_sizes_not_o
     shuffled = dict(reversed(list(params.items())))
     phase = model.collect_meta_batch()[0]
     with pytest.raises(ValueError, match="must come in the policy's order"):
-        model._inner_step(shuffled, phase)
+        model.adapt(phase.rollouts, shuffled)
     model.sampler.close()

@@ -26,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PAGES = (README, *sorted(p for p in (ROOT / "docs").rglob("*.md") if "runs" not in p.relative_to(ROOT / "docs").parts))
 """README.md and the site's own pages (the committed runs' pages under docs/runs/ are results, not documentation)."""
-TINY = "meta_batch_size=2, episodes_per_task=1, n_steps=30"
+TINY = "meta_batch_size=2, episodes_per_task=1, n_steps=30, n_workers=1"
+"""The budget of a block's model: seconds, sampled in the block's own process (tests/sb3_maml/test_first_use.py runs
+the default worker processes in every way a user launches Python)."""
 
 SHRINK = {
     'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0': f'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, {TINY}',
@@ -39,7 +41,7 @@ SHRINK = {
     "num_inner_steps=3, n_tasks=20": "num_inner_steps=3, episodes_per_step=1, n_tasks=2",
     'reproduce(Path("runs/smoke"), CONFIGS["smoke"],': (
         'reproduce(Path("runs/smoke"), __import__("dataclasses").replace(CONFIGS["smoke"], iterations=1, '
-        "final_num_inner_steps=1),"
+        'final_num_inner_steps=1), sampling=__import__("sb3_maml.app.config").app.config.Sampling(n_workers=1),'
     ),
     "num_evals=10)": "num_evals=1, adaptation_episodes=1, evaluation_episodes=1)",
     "meta_batch_size=10, max_episode_steps=150)": "meta_batch_size=10, max_episode_steps=30)",

@@ -23,5 +23,6 @@ def smoke_study(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from sb3_maml.app.cli import main
 
     out = tmp_path_factory.mktemp("study")
-    assert main(["study", "--smoke", "--out", str(out), "--no-progress-bar", "--bootstrap-reps", "200"]) == 0
+    argv = ["study", "--smoke", "--out", str(out), "--no-progress-bar", "--bootstrap-reps", "200", "--n-workers", "1"]
+    assert main(argv) == 0  # sampled in this process: worker processes on ML10 are test_resume's and test_first_use's
     return out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 import subprocess
@@ -204,18 +205,44 @@ def test_plot_of_a_missing_directory_is_a_clear_error(tmp_path: Path, caplog: py
     assert "no run directory" in caplog.text
 
 
+def subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    """Every (sub)command's parser, by its ``prog`` (``ml10-maml``, ``ml10-maml train``, ...)."""
+    found = {parser.prog: parser}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                found |= subcommands(sub)
+    return found
+
+
+COMMANDS = subcommands(build_parser())
+
+
+@pytest.mark.parametrize("prog", sorted(COMMANDS))
+def test_help_explains_every_option(prog: str, capsys: pytest.CaptureFixture) -> None:
+    parser = COMMANDS[prog]
+    actions = [  # a command's list of commands is explained command by command
+        *(a for a in parser._actions if not isinstance(a, argparse._SubParsersAction)),
+        *(c for a in parser._actions if isinstance(a, argparse._SubParsersAction) for c in a._choices_actions),
+    ]
+    unexplained = [
+        "/".join(action.option_strings) or action.metavar or action.dest
+        for action in actions
+        if action.help != argparse.SUPPRESS and not (action.help or "").strip()
+    ]
+    assert not unexplained, f"{prog}: options without an explanation in --help: {unexplained}"
+    with pytest.raises(SystemExit) as exited:
+        main([*prog.split()[1:], "--help"])
+    assert exited.value.code == 0 and capsys.readouterr().out.startswith(f"usage: {prog}")
+
+
 @pytest.mark.subprocess
-@pytest.mark.parametrize(
-    "command", [[], ["train"], ["reproduce"], ["evaluate"], ["plot"], ["study"], ["video"], ["compare"]]
-)
-def test_help_explains_every_option(command: list[str], tmp_path: Path) -> None:
-    argv = [sys.executable, "-m", "sb3_maml.app.cli", *command, "--help"]
+def test_the_ml10_maml_command_prints_its_help_with_every_command_in_a_new_users_home(tmp_path: Path) -> None:
+    argv = [sys.executable, "-m", "sb3_maml.app.cli", "--help"]
     out = subprocess.run(argv, capture_output=True, text=True, env=new_user_environment(tmp_path / "home"))
-    assert out.returncode == 0
-    assert "usage: ml10-maml" in out.stdout
-    for line in out.stdout.splitlines():
-        if line.strip().startswith("--") and "  " in line.strip():
-            assert line.split("  ", 1)[1].strip(), line  # an option with no explanation
+    assert out.returncode == 0 and out.stderr == ""
+    assert out.stdout.startswith("usage: ml10-maml")
+    assert all(f"    {prog.split()[1]} " in out.stdout for prog in COMMANDS if prog.count(" ") == 1)
 
 
 def test_evaluate_defaults_are_the_paper_configuration_when_no_option_is_given() -> None:

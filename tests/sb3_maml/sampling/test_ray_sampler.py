@@ -71,6 +71,8 @@ SLOT = {"actor_options": {"num_cpus": 0, "resources": {"slot": 1}}}
 CPUs' use depends on the other tests' samplers and on when Ray has released their actors; the slots' does not).
 Samplers that must start keep the default ``startup_timeout`` (300 s): on a 2-core machine running the suite in
 3 processes, two actors once took more than 60 s to start."""
+BOTH_SLOTS = {"actor_options": {"num_cpus": 0, "resources": {"slot": 2}}}
+"""Actors that each take both slots: one of them fills the module's Ray (an actor start costs seconds of CPU)."""
 
 
 @pytest.fixture(scope="module")
@@ -360,7 +362,7 @@ def test_the_in_process_process_and_ray_backends_give_equal_returns_and_infos(wi
 
 def test_a_collect_after_close_starts_the_actors_again(with_ray: None) -> None:
     reference, _ = in_process(25)
-    sampler = RaySampler(factory, POLICY, 2, **QUARTER)
+    sampler = RaySampler(factory, POLICY, 1, **QUARTER)
     collect(sampler)
     sampler.close()
     rollouts, _ = collect(sampler)
@@ -371,9 +373,9 @@ def test_a_collect_after_close_starts_the_actors_again(with_ray: None) -> None:
 
 def test_a_sampler_that_cannot_start_releases_the_actors_it_started(with_ray: None) -> None:
     with pytest.raises(RuntimeError, match="did not start within startup_timeout=10 s") as failure:
-        RaySampler(factory, POLICY, 3, startup_timeout=10.0, **SLOT)  # two actors start, the third finds no slot
+        RaySampler(factory, POLICY, 2, startup_timeout=10.0, **BOTH_SLOTS)  # one actor starts, the other finds none
     # The error is kept (as a notebook or a log handler keeps it), and with it the failed sampler.
-    sampler = RaySampler(factory, POLICY, 2, **SLOT)  # the slots are free again
+    sampler = RaySampler(factory, POLICY, 1, **BOTH_SLOTS)  # the slots are free again
     sampler.close()
     assert failure.value
 
@@ -381,9 +383,9 @@ def test_a_sampler_that_cannot_start_releases_the_actors_it_started(with_ray: No
 def test_a_sampler_dropped_without_close_releases_its_actors(with_ray: None) -> None:
     import gc
 
-    collect(RaySampler(factory, POLICY, 2, **SLOT))
+    collect(RaySampler(factory, POLICY, 1, **BOTH_SLOTS))
     gc.collect()
-    sampler = RaySampler(factory, POLICY, 2, **SLOT)
+    sampler = RaySampler(factory, POLICY, 1, **BOTH_SLOTS)  # starts only if the dropped one's actor was released
     sampler.close()
 
 

@@ -52,6 +52,11 @@ SPLITS: dict[str, tuple[str, ...]] = {"train": TRAIN_TASKS, "test": TEST_TASKS}
 GOALS_PER_FAMILY = 50
 _METAWORLD_SUFFIX = "-v3"
 _PACKAGED_DIR = Path(__file__).with_name("data")
+PACKAGED_TABLES = {0: _PACKAGED_DIR / "ml10_goals_seed0.npz"}
+"""The goal tables ml10_gym ships, by benchmark seed (``scripts/make_goal_table.py`` writes and checks them)."""
+PACKAGED_FOR = ("3.1.1", "3.1.2")
+"""The Metaworld versions whose ``metaworld.ML10(seed)`` makes exactly the packaged tables (checked with
+``python scripts/make_goal_table.py --check``): other versions generate their own, once, into :func:`cache_dir`."""
 
 
 def metaworld_name(family: str) -> str:
@@ -198,21 +203,22 @@ def _table_filename(benchmark_seed: int) -> str:
 
 
 def cache_dir() -> Path:
-    """Where goal tables for seeds other than the packaged ones are cached."""
+    """Where goal tables for seeds other than the packaged ones (or for Metaworld versions not in
+    :data:`PACKAGED_FOR`) are cached."""
     return Path(os.environ.get("ML10_GYM_CACHE", Path.home() / ".cache" / "ml10_gym"))
 
 
 @functools.lru_cache(maxsize=16)
 def _goal_table(benchmark_seed: int) -> dict[str, npt.NDArray[np.float64]]:
-    name = _table_filename(benchmark_seed)
-    for path in (_PACKAGED_DIR / name, cache_dir() / name):
-        if path.is_file():
+    packaged = PACKAGED_TABLES.get(benchmark_seed) if metadata.version("metaworld") in PACKAGED_FOR else None
+    for path in (packaged, cache_dir() / _table_filename(benchmark_seed)):
+        if path is not None and path.is_file():
             table = load_goal_table(path)
             break
     else:
         table = generate_goal_table(benchmark_seed)
         with contextlib.suppress(OSError):  # a read-only home still works, only slower next time
-            write_goal_table(table, cache_dir() / name)
+            write_goal_table(table, cache_dir() / _table_filename(benchmark_seed))
     for array in table.values():
         array.setflags(write=False)
     return table

@@ -23,6 +23,24 @@ def test_goal_variations_match_metaworld(metaworld_ml10: Any) -> None:
             np.testing.assert_array_equal(ml10_gym.goal_variations(family, 0), np.asarray(expected))
 
 
+def test_the_packaged_table_serves_the_installed_metaworld(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A new user's first env reads the shipped table: no ``metaworld.ML10()`` (8.5 s) in an empty cache. Fails for a
+    Metaworld not in ``PACKAGED_FOR``: ``python scripts/make_goal_table.py --check`` says whether it may be added."""
+    from importlib import metadata
+
+    def no_generation(seed: int) -> Any:
+        raise AssertionError(f"metaworld {metadata.version('metaworld')} generated the seed-{seed} table")
+
+    monkeypatch.setattr(tasks, "generate_goal_table", no_generation)
+    monkeypatch.setenv("ML10_GYM_CACHE", str(tmp_path))
+    tasks._goal_table.cache_clear()
+    try:
+        assert tasks.goal_variations("door-close").shape == (tasks.GOALS_PER_FAMILY, 3)
+    finally:
+        tasks._goal_table.cache_clear()
+    assert not list(tmp_path.iterdir())
+
+
 @pytest.mark.slow
 def test_set_task_with_metaworlds_task_gives_metaworlds_observation(metaworld_ml10: Any) -> None:
     from metaworld.env_dict import ALL_V3_ENVIRONMENTS

@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_maml.common import adaptation
 from sb3_maml.common.adaptation import Params
+from sb3_maml.common.global_state import torch_threads
 from sb3_maml.common.meta_env import Prebuilt
 from sb3_maml.sampling.base import Rollouts, StepHook, StopCollection, action_noise, categorical_sample
 
@@ -68,10 +69,14 @@ class VecEnvSampler:
         )
         start = time.perf_counter()
         out.seconds = {"env": 0.0, "policy": 0.0}
-        for first in range(0, n_tasks, n_envs):
-            columns = slice(first, first + n_envs)
-            wave_params = {k: v[columns] for k, v in params.items()}
-            self._collect_wave(tasks[columns], wave_params, n_steps, on_step, out, first, seed + first, deterministic)
+        # One observation per task and step: a second thread only waits for the first (a (2, 1, 39) x (2, 39, 100)
+        # product took 4 us on one thread and 70-400 us on two, on a 2-core machine with other work running), and
+        # the actions are then those of the worker processes, which sample on one thread too.
+        with torch_threads(1):
+            for first in range(0, n_tasks, n_envs):
+                columns = slice(first, first + n_envs)
+                wave = {k: v[columns] for k, v in params.items()}
+                self._collect_wave(tasks[columns], wave, n_steps, on_step, out, first, seed + first, deterministic)
         out.seconds["loop"] = time.perf_counter() - start - out.seconds["env"] - out.seconds["policy"]
         return out
 

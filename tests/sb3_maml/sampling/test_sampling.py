@@ -369,3 +369,22 @@ def test_a_ctrl_c_in_the_middle_of_a_send_costs_no_timeout_and_no_restart_in_the
     np.testing.assert_array_equal(rollouts.observations, reference.observations)
     np.testing.assert_array_equal(rollouts.actions, reference.actions)
     sampler.close()
+
+
+def test_in_process_sampling_acts_on_one_torch_thread_and_gives_the_callers_threads_back() -> None:
+    model = MAMLTRPO("MlpPolicy", point_nav(), seed=0, **TINY)
+    seen: list[int] = []
+
+    def on_step(*_: Any) -> bool:  # called between the policy's steps
+        seen.append(th.get_num_threads())
+        return True
+
+    sampler = VecEnvSampler(model.env, model.policy)
+    before = th.get_num_threads()
+    th.set_num_threads(2)
+    try:
+        sampler.collect(model.sample_tasks(4), model.initial_parameters(4), 5, on_step, 0)
+        assert seen and set(seen) == {1}  # a few observations a step: a second thread would only wait
+        assert th.get_num_threads() == 2
+    finally:
+        th.set_num_threads(before)

@@ -1,13 +1,12 @@
-"""The suite runs as a new user would: no state from earlier runs, and nothing written into the user's home.
-
-The root ``conftest.py`` gives the whole session a home directory of its own (:func:`isolate_session`), under a
-temporary directory that is deleted at the end, before anything is collected: caches that libraries keep in the
-home (``~/.cache/ml10_gym``'s goal tables, matplotlib's font cache, ``~/.cache/huggingface``, Ray's
+"""The suite runs as a new user would: no state from earlier runs, and nothing written into the user's home. The root
+``conftest.py`` gives the whole session a home directory of its own (:func:`isolate_session`), under a temporary
+directory that is deleted at the end, before anything is collected: caches that libraries keep in the home
+(``~/.cache/ml10_gym``'s goal tables, matplotlib's font cache, ``~/.cache/huggingface``, Ray's
 ``~/.ray/auth_token``, Jupyter's runtime files) are made there, and the variables in :data:`USER_STATE` that could
 point a library at the user's own state or at a running Ray cluster are removed. Ray's sockets and logs go to
-``RAY_TMPDIR`` under the same directory. A program a test starts as a user would (a README block, the CLI, a
-launch form of the design card) gets a fresh, empty home of its own (:func:`new_user_environment`), so what it
-prints on first use does not depend on which tests ran before it.
+``RAY_TMPDIR`` under the same directory, and the empty folders SB3's logger makes (``SB3_LOGDIR``) too. A program a
+test starts as a user would (a README block, the CLI, a launch form of the design card) gets a fresh, empty home of
+its own (:func:`new_user_environment`), so what it prints on first use does not depend on which tests ran before it.
 """
 
 from __future__ import annotations
@@ -54,6 +53,9 @@ def isolate_session() -> Path:
         os.environ.pop(name, None)
     os.environ["HOME"] = str(_made(root / "home"))
     os.environ["RAY_TMPDIR"] = str(_made(root / "ray"))
+    # SB3's logger makes a folder for every learn() without a log folder of its own (an empty
+    # $TMPDIR/SB3-<date-time>; over a thousand a suite): the session's go here, and are deleted with it.
+    os.environ["SB3_LOGDIR"] = str(_made(root / "sb3"))
     return root
 
 

@@ -29,7 +29,7 @@ from sb3_maml.app.campaign.plan import CHOSEN_SUFFIX, OWN_STEP, Plan
 from sb3_maml.app.campaign.runner import PLAN_COPY, run_state
 from sb3_maml.app.campaign.step_size import chosen_directory
 from sb3_maml.app.reporting.study_report import aggregate
-from sb3_maml.app.reporting.training_gap import CHOSEN_CHECKPOINT
+from sb3_maml.app.reporting.training_gap import CHOSEN_CHECKPOINT, GAP_WINDOW
 from sb3_maml.app.run_directory import FINAL_EVALUATION, RESULTS
 
 logger = logging.getLogger(__name__)
@@ -94,7 +94,7 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
         "final evaluation's tasks before any inner step (k=0) and after the steps the run reports.",
         "",
         "| run | iterations | steps | training k=0 | training after | held-out k=0 | held-out after "
-        "| training-task gap, last 30 iterations (points) | training hours |",
+        f"| training-task gap, last {GAP_WINDOW} iterations (points) | training hours |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for spec in published:

@@ -81,7 +81,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
     :param gae_lambda: GAE's lambda (1.0: Monte-Carlo returns minus the baseline).
     :param normalize_advantage: per-task advantages divided by their std (True), ``"variance"`` (Meta-World+'s), or
         not (False).
-    :param n_workers: sampler processes (default: the usable cores; 1: this process); rollouts do not depend on it.
+    :param n_workers: sampler processes (default: the usable cores; 1, or a VecEnv that is not a DummyVecEnv: this
+        process); rollouts do not depend on it (docs/guide/reproducibility.md).
     :param sampler_class: the :class:`~sb3_maml.sampling.Sampler` (e.g. :class:`~sb3_maml.sampling.RaySampler`);
         None: worker processes with ``n_workers`` > 1, else in-process.
     :param sampler_kwargs: keyword arguments of ``sampler_class`` (e.g. ``{"address": "auto"}`` for Ray).

@@ -211,14 +211,15 @@ def cache_dir() -> Path:
 @functools.lru_cache(maxsize=16)
 def _goal_table(benchmark_seed: int) -> dict[str, npt.NDArray[np.float64]]:
     packaged = PACKAGED_TABLES.get(benchmark_seed) if metadata.version("metaworld") in PACKAGED_FOR else None
-    for path in (packaged, cache_dir() / _table_filename(benchmark_seed)):
+    cached = cache_dir() / _table_filename(benchmark_seed)
+    for path in (packaged, cached):
         if path is not None and path.is_file():
             table = load_goal_table(path)
             break
     else:
         table = generate_goal_table(benchmark_seed)
         with contextlib.suppress(OSError):  # a read-only home still works, only slower next time
-            write_goal_table(table, cache_dir() / _table_filename(benchmark_seed))
+            write_goal_table(table, cached)
     for array in table.values():
         array.setflags(write=False)
     return table

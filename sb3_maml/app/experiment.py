@@ -35,7 +35,13 @@ from sb3_maml.app.run_directory import (
     run_logger,
     truncated_history,
 )
-from sb3_maml.common.files import checkpoint_iterations, newest_checkpoint, save_atomically, write_json_atomic
+from sb3_maml.common.files import (
+    checkpoint_iterations,
+    checkpoints,
+    newest_checkpoint,
+    save_atomically,
+    write_json_atomic,
+)
 from sb3_maml.evaluation import evaluate_adaptation, evaluate_untrained, evaluation_sampler
 from sb3_maml.evaluation.callbacks import IterationCheckpoint, IterationHook, MetaEvalCallback
 from sb3_maml.evaluation.protocols import benchmark_facts
@@ -249,11 +255,11 @@ def evaluate_chosen_checkpoint(out: Path, config: ExperimentConfig, seed: int, s
     from sb3_maml.app.reporting.run_logs import RunLogs
     from sb3_maml.app.reporting.training_gap import CHOSEN_CHECKPOINT, chosen_checkpoint
 
-    checkpoints = sorted((out / CHECKPOINTS).glob("maml_*_iterations.zip"))
-    iterations = [checkpoint_iterations(p) for p in checkpoints]
+    found = checkpoints(out / CHECKPOINTS)
+    iterations = [checkpoint_iterations(p) for p in found]
     choice = chosen_checkpoint(RunLogs.read(out).progress, iterations, config.iterations, config.checkpoint_freq)
     if choice is None:
-        logger.warning("%s: no checkpoint of its second half to choose (checkpoints: %d)", out, len(checkpoints))
+        logger.warning("%s: no checkpoint of its second half to choose (checkpoints: %d)", out, len(found))
         return None
     where = out / CHOSEN_CHECKPOINT
     where.mkdir(exist_ok=True)

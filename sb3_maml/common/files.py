@@ -111,16 +111,23 @@ def checkpoint_iterations(path: Path) -> int:
     return int(match.group(1))
 
 
-def newest_checkpoint(directory: Path) -> Path:
-    """The checkpoint with the most iterations in ``directory``.
-
-    :raises FileNotFoundError: if there is none, saying where it looked.
-    """
+def checkpoints(directory: Path) -> list[Path]:
+    """Every checkpoint in ``directory`` (``maml_<iterations>_iterations.zip``), in the order of their iterations;
+    none if it does not exist."""
     found = sorted(
         (int(m.group(1)), p)
         for p in directory.glob("maml_*_iterations.zip")
         if (m := CHECKPOINT_PATTERN.search(p.name))
     )
+    return [path for _, path in found]
+
+
+def newest_checkpoint(directory: Path) -> Path:
+    """The checkpoint with the most iterations in ``directory``.
+
+    :raises FileNotFoundError: if there is none, saying where it looked.
+    """
+    found = checkpoints(directory)
     if not found:
         raise FileNotFoundError(f"no checkpoint (maml_*_iterations.zip) in {directory}: nothing to resume")
-    return found[-1][1]
+    return found[-1]

@@ -14,7 +14,7 @@ import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_maml.common.files import checkpoint_path, save_atomically, write_json_atomic
+from sb3_maml.common.files import checkpoint_path, checkpoints, save_atomically, write_json_atomic
 from sb3_maml.common.validation import check_int
 from sb3_maml.evaluation import AdaptationResult, evaluate_adaptation, evaluation_sampler, single_env
 from sb3_maml.sampling import Sampler
@@ -192,7 +192,7 @@ class IterationCheckpoint(BaseCallback):
         save_atomically(self.model, checkpoint_path(self.directory, iteration))
         self._saved_at = iteration
         if self.keep:
-            old = sorted(self.directory.glob("maml_*_iterations.zip"))[: -self.keep]
+            old = checkpoints(self.directory)[: -self.keep]
             for path in old:
                 path.unlink()
 

@@ -2,8 +2,8 @@
 
 - :func:`copy_for_continuing` copies a run so that ``resume`` continues it in the copy to more iterations (a
   campaign's ``continue_from``), the source left as it is;
-- :func:`copy_newest` copies an unfinished run cut to what a resume reads (its logs and newest checkpoint): what a
-  carry folder holds of it;
+- :func:`copy_newest` copies an unfinished run cut to what a resume reads (its logs and newest checkpoint, and the
+  checkpoints its ``checkpoint_choice`` may still choose): what a carry folder holds of it;
 - :func:`copy_published` copies a finished run without its checkpoints, tensorboard files and (unless asked)
   videos: what a carry folder and a published page hold of it.
 """
@@ -14,8 +14,9 @@ import json
 import shutil
 from pathlib import Path
 
+from sb3_maml.app.reporting.training_gap import may_be_chosen
 from sb3_maml.app.run_directory import CHECKPOINTS, CONFIG, EVAL_HISTORY, FINAL_EVALUATION, MODEL, PROGRESS, VIDEOS
-from sb3_maml.common.files import checkpoint_iterations, checkpoint_path, newest_checkpoint
+from sb3_maml.common.files import checkpoint_iterations, checkpoint_path, checkpoints, newest_checkpoint
 
 TENSORBOARD_EVENTS = "events.out.tfevents.*"
 """SB3's tensorboard files in a run directory (a new one per resume)."""
@@ -37,17 +38,13 @@ def copy_for_continuing(source: Path, dest: Path, iterations: int) -> None:
 
     :raises FileNotFoundError: if ``source`` holds no run with a checkpoint or model of ``iterations`` iterations.
     """
-    checkpoints = sorted(
-        path
-        for path in (source / CHECKPOINTS).glob("maml_*_iterations.zip")
-        if checkpoint_iterations(path) <= iterations
-    )
-    final = [path for path in checkpoints if checkpoint_iterations(path) == iterations]
+    earlier = [path for path in checkpoints(source / CHECKPOINTS) if checkpoint_iterations(path) <= iterations]
+    final = [path for path in earlier if checkpoint_iterations(path) == iterations]
     if not (source / CONFIG).is_file() or not (final or (source / MODEL).is_file()):
         raise FileNotFoundError(f"{source} holds no run trained to {iterations} iterations to continue from")
     _copy_logs(source, dest)
     (dest / CHECKPOINTS).mkdir(exist_ok=True)
-    for path in checkpoints:
+    for path in earlier:
         shutil.copy2(path, dest / CHECKPOINTS / path.name)
     if not final:
         shutil.copy2(source / MODEL, checkpoint_path(dest / CHECKPOINTS, iterations))
@@ -56,13 +53,25 @@ def copy_for_continuing(source: Path, dest: Path, iterations: int) -> None:
 def copy_newest(run: Path, dest: Path) -> Path:
     """Replace ``dest`` by the unfinished run in ``run`` cut to its logs and newest checkpoint; return that checkpoint.
 
+    A run with ``checkpoint_choice`` keeps the checkpoints of its second half too
+    (:func:`~sb3_maml.app.reporting.training_gap.may_be_chosen`): its final evaluation chooses among them, wherever
+    it ends.
+
     :raises FileNotFoundError: if ``run`` has no checkpoint.
     """
     newest = newest_checkpoint(run / CHECKPOINTS)
+    config = json.loads((run / CONFIG).read_text())["config"]
+    kept = {newest}
+    if config.get("checkpoint_choice"):
+        iterations = int(config["iterations"])
+        kept |= {
+            path for path in checkpoints(run / CHECKPOINTS) if may_be_chosen(checkpoint_iterations(path), iterations)
+        }
     shutil.rmtree(dest, ignore_errors=True)
     _copy_logs(run, dest)
     (dest / CHECKPOINTS).mkdir()
-    shutil.copy2(newest, dest / CHECKPOINTS / newest.name)
+    for path in kept:
+        shutil.copy2(path, dest / CHECKPOINTS / path.name)
     return newest
 
 

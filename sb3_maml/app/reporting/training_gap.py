@@ -9,7 +9,7 @@ It is measured on training tasks only, so a choice made with it never looks at t
 
 - :func:`training_gap`: the gap over a run's last :data:`GAP_WINDOW` iterations (success in points, and return);
 - :func:`chosen_checkpoint`: the checkpoint with the largest gap over a late window, by a rule fixed before the
-  runs (:data:`CHECKPOINT_RULE`).
+  runs (:data:`CHECKPOINT_RULE`), among the checkpoints :func:`may_be_chosen` names.
 """
 
 from __future__ import annotations
@@ -64,6 +64,16 @@ def training_gap(progress: Sequence[dict[str, str]], window: int = GAP_WINDOW) -
     return gap
 
 
+def may_be_chosen(checkpoint: int, iterations: int) -> bool:
+    """Whether :data:`CHECKPOINT_RULE` may choose the checkpoint of iteration ``checkpoint`` of a run trained for
+    ``iterations``: one of its second half (a run carried elsewhere must keep these, not only its newest).
+
+    >>> [c for c in (10, 20, 30, 40) if may_be_chosen(c, 40)]
+    [20, 30, 40]
+    """
+    return 2 * checkpoint >= iterations
+
+
 def chosen_checkpoint(
     progress: Sequence[dict[str, str]], checkpoints: Sequence[int], iterations: int, window: int = 10
 ) -> dict[str, Any] | None:
@@ -83,7 +93,7 @@ def chosen_checkpoint(
     scores = {}
     for checkpoint in sorted(checkpoints):
         rows = [by_iteration.get(i) for i in range(checkpoint - window + 1, checkpoint + 1)]
-        if 2 * checkpoint < iterations or any(row is None for row in rows):
+        if not may_be_chosen(checkpoint, iterations) or any(row is None for row in rows):
             continue
         gap = _column(rows, POST) - _column(rows, PRE)  # type: ignore[arg-type]
         scores[checkpoint] = float(100 * np.nanmean(gap))

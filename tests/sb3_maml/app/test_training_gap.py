@@ -40,3 +40,21 @@ def test_the_rule_skips_the_first_half_and_checkpoints_without_a_full_window() -
     assert choice is not None and set(choice["scores"]) == {"20", "30", "40"}  # 10 is in the first half
     assert choice["iteration"] == 40  # equal scores: the later one
     assert chosen_checkpoint(rows[:15], [10, 20], iterations=40) is None
+
+
+def test_a_carried_unfinished_run_keeps_every_checkpoint_its_rule_may_still_choose(tmp_path: Path) -> None:
+    from sb3_maml.app.campaign.files import copy_newest
+
+    def carried(checkpoint_choice: bool) -> list[str]:
+        run = tmp_path / f"run-{checkpoint_choice}"
+        (run / "checkpoints").mkdir(parents=True)
+        config = {"checkpoint_choice": checkpoint_choice, "iterations": 60}
+        (run / "config.json").write_text(json.dumps({"config": config, "seed": 0}))
+        for iteration in (10, 20, 30, 40):
+            (run / "checkpoints" / f"maml_{iteration:05d}_iterations.zip").write_bytes(b"a checkpoint")
+        dest = tmp_path / f"carry-{checkpoint_choice}"
+        assert copy_newest(run, dest).name == "maml_00040_iterations.zip"
+        return sorted(path.name for path in (dest / "checkpoints").iterdir())
+
+    assert carried(True) == ["maml_00030_iterations.zip", "maml_00040_iterations.zip"]  # 30 and 40 of 60 may be chosen
+    assert carried(False) == ["maml_00040_iterations.zip"]

@@ -57,7 +57,9 @@ def publish(plan: Plan, out: Path, page: Path) -> dict[str, Any]:
         aggregate([page / arm.name], page / arm.name)
         aggregates[arm.name] = page / arm.name
         if arm.inner_lr_grid:
-            chosen = [d for spec in runs if (d := chosen_directory(spec.directory(page))) is not None]
+            chosen = [
+                d for spec in runs if (d := chosen_directory(spec.directory(page), arm.inner_lr_grid)) is not None
+            ]
             own = page / (arm.name + OWN_STEP)
             shutil.rmtree(own, ignore_errors=True)
             aggregate(chosen, own)

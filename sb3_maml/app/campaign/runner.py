@@ -55,7 +55,9 @@ def run_state(spec: RunSpec, out: Path) -> RunState:
     """``finished`` (final evaluation, and the step-size choice if the arm has a grid), ``interrupted`` (something
     to resume from), ``waiting`` (it continues a run that is not finished) or ``new``."""
     run = spec.directory(out)
-    if (run / FINAL_EVALUATION).is_file() and (not spec.inner_lr_grid or chosen_directory(run) is not None):
+    if (run / FINAL_EVALUATION).is_file() and (
+        not spec.inner_lr_grid or chosen_directory(run, spec.inner_lr_grid) is not None
+    ):
         return "finished"
     if final_iterations(run) > 0:
         return "interrupted"

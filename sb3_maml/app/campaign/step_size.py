@@ -35,10 +35,21 @@ def size_directory(run: Path, size: float) -> Path:
     return run / STEP_SIZES / f"inner-lr-{size:g}"
 
 
-def chosen_directory(run: Path) -> Path | None:
-    """The evaluation at the chosen size of a run whose choice is made, else None."""
+SCORES = "mean_success_k1_to_K_percent"
+"""The key of ``chosen.json`` that holds every size's scores (the sizes the choice was made among)."""
+
+
+def chosen_directory(run: Path, grid: Sequence[float]) -> Path | None:
+    """The evaluation at the chosen size of a run whose choice is made among exactly the sizes of ``grid``, else None
+    (no choice yet, or one made over another grid: a plan whose grid grew evaluates the new sizes and chooses again).
+    """
     path = run / STEP_SIZES / CHOSEN
-    return size_directory(run, float(json.loads(path.read_text())["chosen"])) if path.is_file() else None
+    if not path.is_file():
+        return None
+    choice = json.loads(path.read_text())
+    if {float(size) for size in choice.get(SCORES, {})} != {float(size) for size in grid}:
+        return None
+    return size_directory(run, float(choice["chosen"]))
 
 
 def mean_success_after_steps(final: dict[str, Any], split: str) -> float:
@@ -58,7 +69,8 @@ def choose(scores: dict[float, dict[str, float]]) -> float:
 def choose_step_size(
     run: Path, config: ExperimentConfig, seed: int, grid: Sequence[float], sampling: Sampling
 ) -> float:
-    """Evaluate the finished run in ``run`` at each size of ``grid`` (those not evaluated yet) and choose one.
+    """Evaluate the finished run in ``run`` at each size of ``grid`` (those not evaluated yet) and choose one among
+    them.
 
     :returns: the chosen size (also in ``step-size/chosen.json``, written last: a sweep without it is unfinished).
     """
@@ -80,7 +92,7 @@ def choose_step_size(
     chosen = choose(scores)
     write_json_atomic(
         run / STEP_SIZES / CHOSEN,
-        {"rule": RULE, "mean_success_k1_to_K_percent": {f"{s:g}": v for s, v in scores.items()}, "chosen": chosen},
+        {"rule": RULE, SCORES: {f"{s:g}": v for s, v in scores.items()}, "chosen": chosen},
     )
     logger.info("%s: inner step %g chosen on training tasks (%s)", run, chosen, scores)
     return chosen

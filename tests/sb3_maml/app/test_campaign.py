@@ -201,6 +201,26 @@ def test_the_campaign_finishes_every_run_with_its_step_size_choice_and_a_rerun_d
     assert before == {name: (uninterrupted / name / "model.zip").stat().st_mtime_ns for name in RUNS}
 
 
+def test_a_grown_step_size_grid_evaluates_only_its_new_sizes_and_chooses_again(
+    uninterrupted: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(uninterrupted, out)
+    sizes = out / "multitask" / "seed-0" / "step-size"
+    evaluated = sorted(sizes.glob("inner-lr-*/final_evaluation.json"))
+    before = [path.stat().st_mtime_ns for path in evaluated]
+    assert [path.parent.name for path in evaluated] == ["inner-lr-0.01", "inner-lr-0.1"]
+    plan = write_plan(tmp_path, PLAN.replace("inner_lr_grid = [0.1, 0.01]", "inner_lr_grid = [0.1, 0.01, 0.001]"))
+    assert campaign(plan, out) == 0
+    for seed in (0, 1):
+        chosen = json.loads((out / "multitask" / f"seed-{seed}" / "step-size" / "chosen.json").read_text())
+        assert set(chosen["mean_success_k1_to_K_percent"]) == {"0.1", "0.01", "0.001"}, seed
+    assert (sizes / "inner-lr-0.001" / "final_evaluation.json").is_file()
+    assert before == [path.stat().st_mtime_ns for path in evaluated]  # the sizes evaluated before: not again
+
+
 @pytest.mark.subprocess
 def test_sigkill_mid_run_then_the_same_command_ends_as_the_uninterrupted_campaign(
     uninterrupted: Path, tmp_path: Path

@@ -138,11 +138,13 @@ def test_the_cpu_build_of_torch_is_one_make_variable_away_and_the_default_instal
         ("docs/runs/2026-12-13-study-seed0/best_model.zip", False),
         ("docs/runs/2026-12-17-tuned-study/partial/study-tuned/seed-2/checkpoints/maml_00020_iterations.zip", False),
         ("docs/runs/2026-12-22-five-seeds/tuned/seed-3/checkpoints/maml_00120_iterations.zip", False),
+        ("campaigns/2026-12-22-five-seeds/tuned/seed-0/model.zip", True),
+        ("campaigns/2026-12-22-five-seeds/tuned/seed-3/checkpoints/maml_00120_iterations.zip", True),
         ("runs/a/model.zip", False),
         ("logs/maml_trpo/ML10-train-v0_1/ML10-train-v0.zip", False),
     ],
 )
-def test_git_tracks_the_models_published_under_docs_runs_and_ignores_other_zips(path: str, published: bool) -> None:
+def test_git_tracks_the_published_models_and_the_carried_campaigns_and_ignores_other_zips(path: str, published: bool) -> None:
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout")
     ignored = subprocess.run(["git", "check-ignore", "-q", "--no-index", path], cwd=ROOT).returncode == 0

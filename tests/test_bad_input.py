@@ -203,6 +203,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         2,
         r"would change the run a/seed-0 started in .*inner_lr: 0.1 there, 0.05 asked",
     ),
+    "metaworld-evaluator-env": (
+        lambda tmp: ExperimentConfig(eval_env="MAML-PointNav-v0", metaworld_evaluator=True),
+        ValueError,
+        "metaworld_evaluator .* needs an ML10 eval_env .*ML10-test-v0.*got 'MAML-PointNav-v0'",
+    ),
 }
 
 

@@ -144,7 +144,9 @@ def test_the_cpu_build_of_torch_is_one_make_variable_away_and_the_default_instal
         ("logs/maml_trpo/ML10-train-v0_1/ML10-train-v0.zip", False),
     ],
 )
-def test_git_tracks_the_published_models_and_the_carried_campaigns_and_ignores_other_zips(path: str, published: bool) -> None:
+def test_git_tracks_the_published_models_and_the_carried_campaigns_and_ignores_other_zips(
+    path: str, published: bool
+) -> None:
     if not (ROOT / ".git").exists():
         pytest.skip("not a git checkout")
     ignored = subprocess.run(["git", "check-ignore", "-q", "--no-index", path], cwd=ROOT).returncode == 0

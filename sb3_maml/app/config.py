@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ml10_gym import TEST_TASKS, check_episode_limit
+from ml10_gym import env_ids as ml10_env_ids
 from ml10_gym.tasks import check_family
 from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
 from sb3_maml.common.baselines import BASELINES, Baseline
@@ -43,7 +44,7 @@ PRESETS["multitask"] = {**PRESETS["tuned"], "num_inner_steps": 0, "learn_inner_l
 # episodes x 2 phases), a 2x512 tanh Gaussian policy with a Xavier-uniform actor, one SGD inner step whose 0.1
 # applies to the mean over the meta-batch's tasks and steps (0.1 / 20 per task), the linear feature baseline,
 # advantages divided by their variance, gamma 0.99, GAE lambda 1; evaluated by their protocol, acting with the mean,
-# on 40 goals per held-out family.
+# on 40 goals per held-out family, and by Metaworld's own evaluator as they ran it.
 PRESETS["metaworld_plus"] = {
     "max_episode_steps": 500,
     "iterations": 100,
@@ -59,6 +60,7 @@ PRESETS["metaworld_plus"] = {
     "deterministic_eval": True,
     "final_num_inner_steps": 1,
     "final_test_tasks": 200,
+    "metaworld_evaluator": True,
 }
 """Named changes applied over a base configuration (``CONFIGS``) by ``--preset``."""
 
@@ -128,6 +130,10 @@ class ExperimentConfig:
     """After the final evaluation, also evaluate the checkpoint with the largest training-task gap of the run's second
     half (:data:`~sb3_maml.app.reporting.training_gap.CHECKPOINT_RULE`: training tasks only), the same way, into
     ``chosen-checkpoint/``; it changes no training."""
+    metaworld_evaluator: bool = False
+    """After training, also score the final model with Metaworld's own ``metalearning_evaluation`` as Meta-World+ ran
+    it (:mod:`sb3_maml.app.metaworld_evaluator`), into ``metaworld_evaluation.json``, shown beside the final
+    evaluation's numbers; it changes no training."""
     protocol: str = "ours"
     """The final evaluation's protocol: ``"ours"`` or ``"metaworld_plus"`` (see
     :func:`~sb3_maml.evaluation.evaluate_adaptation`); evaluations during training always use ``"ours"``."""
@@ -178,6 +184,11 @@ class ExperimentConfig:
         if self.learn_inner_lr and self.num_inner_steps == 0:
             raise ValueError("learn_inner_lr needs num_inner_steps >= 1 (0 inner steps: nothing to learn)")
         check_episode_limit(self.max_episode_steps)
+        if self.metaworld_evaluator and self.eval_env not in ml10_env_ids():
+            raise ValueError(
+                "metaworld_evaluator scores the model on Metaworld's own ML10 held-out split: it needs an ML10 "
+                f"eval_env (one of {', '.join(ml10_env_ids())}), got {self.eval_env!r}"
+            )
         if self.protocol not in PROTOCOLS:
             raise ValueError(f"protocol must be one of {', '.join(map(repr, PROTOCOLS))}, got {self.protocol!r}")
         if self.preset not in PRESETS:

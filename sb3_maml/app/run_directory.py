@@ -52,6 +52,9 @@ MODEL = "model.zip"
 FINAL_EVALUATION = "final_evaluation.json"
 """The final evaluation after 0..K inner steps of both splits; a run that has it is finished."""
 
+METAWORLD_EVALUATION = "metaworld_evaluation.json"
+"""Metaworld's own evaluator's numbers for the final model (``ExperimentConfig.metaworld_evaluator``)."""
+
 RESULTS = "results.json"
 """The report's numbers (written beside ``results.md`` by :func:`sb3_maml.app.reporting.report.make_report`)."""
 

@@ -60,6 +60,7 @@ EVALUATION_FIELDS = (
     "final_test_tasks",
     "final_train_tasks",
     "deterministic_eval",
+    "metaworld_evaluator",
 )
 """The configuration fields of the final evaluation: set once for every arm, in the plan's ``[evaluation]`` table."""
 

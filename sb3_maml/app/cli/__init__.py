@@ -172,6 +172,13 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
         "tasks (--train-env); not for a model that learned its step sizes (default: the model's)",
     )
     evaluation_mode_options(evaluate, default=paper.deterministic_eval)
+    evaluate.add_argument(
+        "--metaworld-evaluator",
+        action="store_true",
+        help="also score the model with Metaworld's own metalearning_evaluation as Meta-World+ ran it (20 envs, 40 "
+        "goals per held-out family, 10 adaptation episodes, 3 counted episodes, mean actions, after the model's "
+        "trained steps), into metaworld_evaluation.json and results.md beside the evaluation's own count",
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -254,7 +261,12 @@ def _evaluate(args: argparse.Namespace) -> None:
             f"held-out --env (its run held out {trained.get('eval_env')})"
         )
     sampling_of(args).apply(model)
-    for flag, env_id in (("--env", args.env), ("--train-env", args.train_env)):
+    metaworld_split = "ML10-test-v0" if args.metaworld_evaluator else None  # the families Metaworld's evaluator uses
+    for flag, env_id in (
+        ("--env", args.env),
+        ("--train-env", args.train_env),
+        ("--metaworld-evaluator", metaworld_split),
+    ):
         if env_id is not None:
             check_env_fits(model, env_id, flag)  # before the first evaluation, which the second's error would lose
     config = dataclasses.replace(
@@ -271,5 +283,9 @@ def _evaluate(args: argparse.Namespace) -> None:
         protocol=args.protocol,
     )
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.metaworld_evaluator:
+        from sb3_maml.app.metaworld_evaluator import write_metaworld_evaluation
+
+        write_metaworld_evaluation(model, args.out, args.max_episode_steps, args.seed)
     final_evaluation(model, args.out, config, args.seed, args.train_env is not None, model_record=record)
     make_report(args.out)

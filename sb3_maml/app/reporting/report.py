@@ -29,7 +29,7 @@ from sb3_maml.app.provenance import provenance
 from sb3_maml.app.reporting.run_figures import RUN_FIGURES, ReportInputs, lists_figures
 from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.app.reporting.training_gap import CHOSEN_CHECKPOINT, training_gap
-from sb3_maml.app.run_directory import RESULTS, RESULTS_MARKDOWN
+from sb3_maml.app.run_directory import METAWORLD_EVALUATION, RESULTS, RESULTS_MARKDOWN
 from sb3_maml.common.files import write_json_atomic
 from sb3_maml.evaluation import AdaptationResult
 
@@ -173,6 +173,9 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         "training_wall_clock_s": training_wall_clock(logs.progress),
         "training_gap": training_gap(logs.progress),
         "chosen_checkpoint": chosen_checkpoint_summary(directory),
+        "metaworld_evaluator": json.loads(evaluator.read_text())
+        if (evaluator := directory / METAWORLD_EVALUATION).is_file()
+        else None,
         "figures": made,
         "missing": missing,
     }
@@ -225,6 +228,24 @@ def training_gap_markdown(results: dict[str, Any]) -> list[str]:
             + f" ([its report]({CHOSEN_CHECKPOINT}/results.md)).",
         ]
     return [*lines, ""]
+
+
+def metaworld_evaluator_markdown(record: dict[str, Any], ours: dict[str, Any]) -> list[str]:
+    """The lines of ``results.md`` that show Metaworld's own evaluator beside the final evaluation's number."""
+    here = ours["final_success_percent"].get(record["split"])
+    families = ", ".join(f"{family} {100 * rate:.1f}" for family, rate in record["success_by_family"].items())
+    return [
+        "## Metaworld's own evaluator",
+        "",
+        f"`{record['evaluator']}` on `{record['env']}` after {record['adaptation_steps']} inner step(s): success "
+        f"**{100 * record['success']:.1f}%**, return {record['mean_return']:.1f}"
+        + (f" (this run's own count above: {here:.1f}%)" if here is not None else "")
+        + f". It counts {record['counts']}; the table above counts each task's own episodes once. By family (%): "
+        + f"{families}. ({METAWORLD_EVALUATION}; {record['meta_batch_size']} envs, {record['goals_per_family']} goals "
+        + f"per family, {record['adaptation_episodes']} adaptation episodes, episodes of {record['max_episode_steps']}"
+        + f" steps, {'mean' if record['deterministic'] else 'sampled'} actions, seed {record['seed']}.)",
+        "",
+    ]
 
 
 def exploration(logs: RunLogs) -> dict[str, Any]:
@@ -393,6 +414,8 @@ def results_markdown(results: dict[str, Any]) -> str:
         lines += ["", *exploration_markdown(results["exploration"])]
     if results.get("training_gap"):
         lines += ["", *training_gap_markdown(results)]
+    if results.get("metaworld_evaluator"):
+        lines += ["", *metaworld_evaluator_markdown(results["metaworld_evaluator"], ours)]
     protocol = results["evaluation"]
     lines += ["", "## Evaluation protocol", ""]
     if protocol["deterministic"]:

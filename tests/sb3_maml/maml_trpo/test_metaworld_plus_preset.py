@@ -26,6 +26,7 @@ def test_the_preset_is_their_configuration_and_builds_their_285k_parameter_polic
     assert config.iterations * config.meta_batch_size * config.episodes_per_task * 500 * 2 == 20_000_000
     assert config.inner_lr == pytest.approx(0.1 / 20) and config.baseline == "linear"
     assert (config.protocol, config.deterministic_eval, config.final_test_tasks) == ("metaworld_plus", True, 200)
+    assert config.metaworld_evaluator  # and Metaworld's own evaluator beside it
     model = MAMLTRPO(config.policy, "ML10-train-v0", seed=0, n_workers=1, **config.model_kwargs())
     actor = sum(p.numel() for n, p in model.policy.named_parameters() if n in model.actor_parameter_names)
     assert actor == 39 * 512 + 512 + 512 * 512 + 512 + 512 * 4 + 4 + 4  # 285,192

@@ -91,16 +91,24 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
     lines = [f"# {page.name}", ""]
     if plan.description:
         lines += [plan.description, ""]
+    records = [json.loads((spec.directory(page) / RESULTS).read_text()) for spec in published]
+    second = any(results.get("metaworld_evaluator") for results in records)  # Metaworld's own count, beside ours
     lines += [
         f"The campaign of [plan.toml]({PLAN_COPY}), written by `ml10-maml campaign --publish`. Success (%) on the "
-        "final evaluation's tasks before any inner step (k=0) and after the steps the run reports.",
+        "final evaluation's tasks before any inner step (k=0) and after the steps the run reports"
+        + (
+            "; beside it, held-out success by Metaworld's own `metalearning_evaluation` as Meta-World+ ran it (the "
+            "first 3 episodes to end per family, pooled over its envs; each run's results.md says more)."
+            if second
+            else "."
+        ),
         "",
         "| run | iterations | steps | training k=0 | training after | held-out k=0 | held-out after "
-        f"| training-task gap, last {GAP_WINDOW} iterations (points) | training hours |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        + ("| held-out after, Metaworld's evaluator " if second else "")
+        + f"| training-task gap, last {GAP_WINDOW} iterations (points) | training hours |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if second else ""),
     ]
-    for spec in published:
-        results = json.loads((spec.directory(page) / RESULTS).read_text())
+    for spec, results in zip(published, records, strict=True):
         ours = results.get("ours", {})
         final, gain = ours.get("final_success_percent", {}), ours.get("gain_points", {})
         row = [f"[{spec.name}]({spec.arm}/seed-{spec.seed}/results.md)", str(results.get("iterations", "-"))]
@@ -109,6 +117,9 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
             after = final.get(split)
             before = None if after is None or gain.get(split) is None else after - gain[split]
             row += [_percent(before), _percent(after)]
+        if second:
+            evaluator = results.get("metaworld_evaluator")
+            row.append(_percent(None if not evaluator else 100 * evaluator["success"]))
         gap = results.get("training_gap") or {}
         row.append("-" if "success_points" not in gap else f"{gap['success_points']:+.1f}")
         seconds = results.get("training_wall_clock_s")  # from progress.csv: every part of a resumed run

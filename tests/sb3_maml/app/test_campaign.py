@@ -325,3 +325,24 @@ def test_publish_writes_runs_without_checkpoints_the_aggregates_the_comparison_a
     assert (page / "compared" / "comparison.md").is_file()
     index = (page / "index.md").read_text()
     assert all(f"[{name}]" in index for name in RUNS) and (page / "plan.toml").read_text() == PLAN
+    assert "Metaworld's evaluator" not in index  # no run was scored by it
+
+
+def test_the_index_shows_metaworld_s_evaluator_beside_our_count_for_the_runs_it_scored(
+    uninterrupted: Path, tmp_path: Path
+) -> None:
+    from sb3_maml.app.campaign.publish import index_markdown
+
+    plan = load_plan(uninterrupted.parent / "plan.toml")
+    runs = [spec for spec in plan.runs() if spec.arm == "maml"]
+    record = json.loads((uninterrupted / "maml" / "seed-0" / "results.json").read_text())
+    page = tmp_path / "page"
+    for spec in runs:
+        spec.directory(page).mkdir(parents=True)
+        scored = {**record, "metaworld_evaluator": {"success": 0.375}} if spec.seed == 0 else record
+        (spec.directory(page) / "results.json").write_text(json.dumps(scored))
+    lines = index_markdown(plan, page, runs, [], []).splitlines()
+    header = next(line for line in lines if line.startswith("| run |")).split(" | ")
+    column = header.index("held-out after, Metaworld's evaluator")
+    cells = {line.split(" | ")[0]: line.split(" | ")[column] for line in lines if line.startswith("| [maml/")}
+    assert cells == {"| [maml/seed-0](maml/seed-0/results.md)": "37.5", "| [maml/seed-1](maml/seed-1/results.md)": "-"}

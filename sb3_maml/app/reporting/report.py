@@ -173,9 +173,7 @@ def make_report(directory: str | Path) -> dict[str, Any]:
         "training_wall_clock_s": training_wall_clock(logs.progress),
         "training_gap": training_gap(logs.progress),
         "chosen_checkpoint": chosen_checkpoint_summary(directory),
-        "metaworld_evaluator": json.loads(evaluator.read_text())
-        if (evaluator := directory / METAWORLD_EVALUATION).is_file()
-        else None,
+        "metaworld_evaluator": logs.metaworld_evaluator or None,
         "figures": made,
         "missing": missing,
     }

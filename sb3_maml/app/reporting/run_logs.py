@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_maml.app.run_directory import CONFIG, EVAL_HISTORY, FINAL_EVALUATION, PROGRESS
+from sb3_maml.app.run_directory import CONFIG, EVAL_HISTORY, FINAL_EVALUATION, METAWORLD_EVALUATION, PROGRESS
 from sb3_maml.evaluation import AdaptationResult
 from sb3_maml.maml_trpo.hyperparameters import reported_steps
 
@@ -28,6 +28,8 @@ class RunLogs:
     progress: list[dict[str, str]] = field(default_factory=list)
     history: list[dict[str, Any]] = field(default_factory=list)
     final: dict[str, Any] = field(default_factory=dict)
+    metaworld_evaluator: dict[str, Any] = field(default_factory=dict)
+    """Metaworld's own evaluator's record (``metaworld_evaluation.json``), empty if the run was not scored by it."""
 
     @classmethod
     def read(cls, directory: Path) -> RunLogs:
@@ -43,6 +45,8 @@ class RunLogs:
             logs.history = json.loads((directory / EVAL_HISTORY).read_text())
         if (directory / FINAL_EVALUATION).is_file():
             logs.final = json.loads((directory / FINAL_EVALUATION).read_text())
+        if (directory / METAWORLD_EVALUATION).is_file():
+            logs.metaworld_evaluator = json.loads((directory / METAWORLD_EVALUATION).read_text())
         if not logs.config and (logs.final.get("model") or {}).get("run"):
             logs.config = logs.final["model"]["run"]  # ml10-maml evaluate's: the run that trained the model
         if not (logs.progress or logs.history or logs.final):

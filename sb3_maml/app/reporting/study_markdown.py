@@ -83,6 +83,32 @@ def training_gap_table(study: dict[str, Any]) -> list[str]:
     return lines
 
 
+def metaworld_evaluator_table(study: dict[str, Any]) -> list[str]:
+    """Held-out success by Metaworld's own evaluator per seed, beside the final evaluation's (none if not scored)."""
+    scored = study.get("metaworld_evaluator")
+    if not scored:
+        return []
+
+    def bracketed(estimate: dict[str, Any], name: str) -> str:
+        bracket = "" if estimate["low"] is None else f" [{estimate['low']:.1f}, {estimate['high']:.1f}]"
+        return f"{estimate['value']:.1f}{bracket} ({study['intervals'][name]})"
+
+    lines = [
+        "",
+        "## Held-out success by Metaworld's own evaluator (%)",
+        "",
+        f"`{scored['evaluator']}` as Meta-World+ ran it, after the trained steps: it counts {scored['counts']}, where "
+        "the tables above count each task's own episodes once.",
+        "",
+        "| seed | success |",
+        "| --- | --- |",
+    ]
+    lines += [f"| {s['seed']} | {s['success_percent']:.1f} |" for s in scored["per_seed"]]
+    lines += [f"| mean over seeds | {bracketed(scored['mean'], 'mean')} |"]
+    lines += [f"| IQM over seeds | {bracketed(scored['iqm'], 'iqm')} |"]
+    return lines
+
+
 def study_markdown(study: dict[str, Any]) -> str:
     """``study.md``: the aggregate over seeds, gains beside every success number, the paper's numbers beside."""
     paper = study["paper"]
@@ -121,6 +147,7 @@ def study_markdown(study: dict[str, Any]) -> str:
                 lines.append(f"| {split} | {WHO[who]} | {k} | {cell(r)} | {cell(g, True)} |")
     lines += ["", *exploration_table(study)]
     lines += training_gap_table(study)
+    lines += metaworld_evaluator_table(study)
     lines += ["", "## Reading the numbers", ""]
     lines += _plain_findings(study)
     lines += ["", "## Notes", ""]

@@ -33,8 +33,10 @@ from sb3_maml.app.reporting.statistics import (
     estimates,
     gains,
     interval_names,
+    iqm,
     is_exact,
     mean_curve,
+    seed_bootstrap,
     summarise_steps,
     t_interval,
 )
@@ -300,6 +302,24 @@ def training_gap_over_seeds(runs: Sequence[RunLogs]) -> dict[str, Any] | None:
     }
 
 
+def metaworld_evaluator_over_seeds(runs: Sequence[RunLogs], reps: int, seed: int) -> dict[str, Any] | None:
+    """Each seed's held-out success by Metaworld's own evaluator (``metaworld_evaluation.json``, percent), their mean
+    with a t-interval and their IQM with a seed-level bootstrap interval; None unless every run was scored by it."""
+    records = [run.metaworld_evaluator for run in runs]
+    if not records or not all(records):
+        return None
+    points = np.array([[100 * record["success"]] for record in records])
+    return {
+        "evaluator": records[0]["evaluator"],
+        "counts": records[0]["counts"],
+        "per_seed": [
+            {"seed": run_seed(run), "success_percent": float(point[0])} for run, point in zip(runs, points, strict=True)
+        ],
+        "mean": estimates(*t_interval(points))[0].to_dict(),
+        "iqm": estimates(*seed_bootstrap(points, lambda batch: iqm(batch, axis=1), reps, seed))[0].to_dict(),
+    }
+
+
 def aggregate(
     directories: Sequence[Path], out: Path, reps: int = DEFAULT_REPS, seed: int = DEFAULT_SEED
 ) -> dict[str, Any]:
@@ -343,6 +363,7 @@ def aggregate(
         "paper": paper_results(),
     }
     study["training_gap"] = training_gap_over_seeds(runs)
+    study["metaworld_evaluator"] = metaworld_evaluator_over_seeds(runs, reps, seed)
     study["figures"] = draw_figures(study, out)
     write_json_atomic(out / "study.json", study)
     (out / "study.md").write_text(study_markdown(study))

@@ -61,3 +61,27 @@ def test_settings_that_cannot_split_the_envs_over_the_families_are_refused_befor
         EvaluatorSettings(meta_batch_size=7).num_evals(5)
     with pytest.raises(ValueError, match="evaluation_episodes must be an integer >= 1, got 0"):
         EvaluatorSettings(evaluation_episodes=0)
+
+
+def test_a_study_reports_metaworld_s_evaluator_per_seed_with_intervals_over_seeds_only_when_every_seed_has_it(
+    tmp_path: Path,
+) -> None:
+    from sb3_maml.app.reporting.run_logs import RunLogs
+    from sb3_maml.app.reporting.study_markdown import metaworld_evaluator_table
+    from sb3_maml.app.reporting.study_report import metaworld_evaluator_over_seeds
+
+    record = {"evaluator": "metaworld.evaluation.metalearning_evaluation", "counts": "per family, the first 3"}
+    runs = [
+        RunLogs(tmp_path, config={"seed": seed}, metaworld_evaluator={**record, "success": success})
+        for seed, success in ((0, 0.3), (1, 0.4), (2, 0.5), (3, 0.9))
+    ]
+    scored = metaworld_evaluator_over_seeds(runs, reps=1000, seed=0)
+    assert scored is not None and [s["success_percent"] for s in scored["per_seed"]] == pytest.approx([30, 40, 50, 90])
+    assert scored["mean"]["value"] == pytest.approx(52.5) and scored["mean"]["low"] < 52.5 < scored["mean"]["high"]
+    assert scored["iqm"]["value"] == pytest.approx(45.0)  # the middle two seeds of four
+    table = "\n".join(
+        metaworld_evaluator_table({"metaworld_evaluator": scored, "intervals": {"mean": "t", "iqm": "b"}})
+    )
+    assert "| 3 | 90.0 |" in table and "| IQM over seeds | 45.0 [" in table
+    runs[1].metaworld_evaluator = {}
+    assert metaworld_evaluator_over_seeds(runs, reps=1000, seed=0) is None  # one seed unscored: no aggregate

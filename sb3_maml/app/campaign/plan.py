@@ -207,7 +207,7 @@ def parse_plan(text: str, where: str = "the plan") -> Plan:
         raise PlanError(f"{where} has no arm: add at least one [[arm]] table with a name and seeds")
     arms: list[Arm] = []
     for index, arm_data in enumerate(arms_data):
-        arms.append(_arm(arm_data, index, base, {a.name: a for a in arms}, where))
+        arms.append(_arm(arm_data, index, base, evaluation, {a.name: a for a in arms}, where))
     for key, kind in (("description", str), ("videos", bool), ("reference", str)):
         if key in data and not isinstance(data[key], kind):
             raise PlanError(f"{where}: {key} must be a {kind.__name__}, got {data[key]!r}")
@@ -219,7 +219,11 @@ def parse_plan(text: str, where: str = "the plan") -> Plan:
     return Plan(tuple(arms), text, data.get("description", ""), data.get("videos", False), reference)
 
 
-def _arm(data: Any, index: int, base: ExperimentConfig, earlier: dict[str, Arm], where: str) -> Arm:
+def _arm(
+    data: Any, index: int, base: ExperimentConfig, evaluation: dict[str, Any], earlier: dict[str, Arm], where: str
+) -> Arm:
+    """One arm of the plan: its preset over ``base``, then the plan's ``evaluation`` (over the preset's own final
+    evaluation: every arm is evaluated alike), then its options."""
     if not isinstance(data, dict):
         raise PlanError(f"{where}: arm {index + 1} must be a table ([[arm]])")
     name = data.get("name")
@@ -249,7 +253,8 @@ def _arm(data: Any, index: int, base: ExperimentConfig, earlier: dict[str, Arm],
             if key in EVALUATION_FIELDS:
                 raise PlanError(f"{what}: options key {key!r} is the final evaluation's: set it in [evaluation]")
         _check_keys(options, _training_options(), what, "in options")
-        config = _replaced(with_preset(base, preset), options, what + ": options")
+        evaluated_alike = _replaced(with_preset(base, preset), evaluation, f"{where}: [evaluation]")
+        config = _replaced(evaluated_alike, options, what + ": options")
         source = None
     else:
         source = earlier.get(source_name)

@@ -184,6 +184,13 @@ def test_every_committed_plan_parses() -> None:
         assert load_plan(path).runs(), path
 
 
+def test_the_plans_evaluation_table_holds_over_each_arms_preset() -> None:
+    plan = load_plan(REPOSITORY / "docs" / "runs" / "2026-12-23-fisher-subsample-parity" / "plan.toml")
+    for arm in plan.arms:  # the metaworld_plus preset's own final evaluation: 200 tasks and Metaworld's evaluator
+        assert (arm.config.final_test_tasks, arm.config.metaworld_evaluator) == (40, False), arm.name
+        assert arm.config.max_episode_steps == 500  # the preset's training fields stay
+
+
 # The tiny campaign, interrupted every way ------------------------------------------------------------------------
 
 

@@ -20,7 +20,7 @@ import torch as th
 from stable_baselines3.common.callbacks import CallbackList
 
 from sb3_maml.app.config import ExperimentConfig, Sampling
-from sb3_maml.app.metaworld_evaluator import write_metaworld_evaluation
+from sb3_maml.app.metaworld_evaluator import is_current, write_metaworld_evaluation
 from sb3_maml.app.provenance import provenance, record_resume
 from sb3_maml.app.reporting.report import make_report
 from sb3_maml.app.reporting.run_figures import lists_figures
@@ -29,7 +29,6 @@ from sb3_maml.app.run_directory import (
     CONFIG,
     EVAL_HISTORY,
     FINAL_EVALUATION,
-    METAWORLD_EVALUATION,
     MODEL,
     RESULTS,
     RESULTS_MARKDOWN,
@@ -235,7 +234,7 @@ def reproduce(
     """
     start = time.perf_counter()
     model = train(out, config, seed, progress_bar, resume, sampling, on_iteration)
-    if config.metaworld_evaluator and not (out / METAWORLD_EVALUATION).is_file():
+    if config.metaworld_evaluator and not is_current(out, model):
         write_metaworld_evaluation(model, out, config.max_episode_steps, seed)  # before final_evaluation.json: done
     final_evaluation(model, out, config, seed)
     if config.checkpoint_choice:

@@ -14,24 +14,30 @@ records both what it counted and its settings, and ``results.md`` shows it besid
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch as th
 
+from ml10_gym.tasks import GOALS_PER_FAMILY, SPLITS, check_family
 from sb3_maml.app.run_directory import METAWORLD_EVALUATION
 from sb3_maml.common.files import write_json_atomic
 from sb3_maml.common.global_state import preserved_global_rngs
 from sb3_maml.common.validation import check_int
+from sb3_maml.maml_trpo.hyperparameters import reported_steps
 
 if TYPE_CHECKING:
     from sb3_maml.maml_trpo import MAMLTRPO
 
 logger = logging.getLogger(__name__)
 
-SPLITS = {"test": ("Meta-World/ML10-test", 5), "train": ("Meta-World/ML10-train", 10)}
-"""Metaworld's vector env of each ML10 split and its number of families."""
+METAWORLD_ENVS = {"test": "Meta-World/ML10-test", "train": "Meta-World/ML10-train"}
+"""Metaworld's vector env of each ML10 split (its families are ``ml10_gym.tasks.SPLITS``')."""
+
+OUR_ENVS = {"test": "ML10-test-v0", "train": "ML10-train-v0"}
+"""``ml10_gym``'s meta-env of each split: a model that acts there acts in Metaworld's."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +60,8 @@ class EvaluatorSettings:
     def num_evals(self, families: int) -> int:
         """Evaluations of the whole vector env, so that every goal is adapted to once (Meta-World+'s count).
 
+        :raises ValueError: if the envs do not split evenly over the families, or a family's goals over its envs.
+
         >>> EvaluatorSettings().num_evals(5)
         10
         """
@@ -61,6 +69,12 @@ class EvaluatorSettings:
             raise ValueError(
                 f"meta_batch_size must be a multiple of the split's {families} families (its envs are split evenly "
                 f"over them), got {self.meta_batch_size}"
+            )
+        envs = self.meta_batch_size // families
+        if self.goals_per_family > GOALS_PER_FAMILY or self.goals_per_family % envs:
+            raise ValueError(
+                f"goals_per_family must be at most {GOALS_PER_FAMILY} and a multiple of the {envs} envs per family "
+                f"(each env cycles through its share), got {self.goals_per_family}"
             )
         return max(1, families * self.goals_per_family // self.meta_batch_size)
 
@@ -91,12 +105,12 @@ def metaworld_evaluation(
 
     from sb3_maml.evaluation.metaworld_agent import MetaWorldAgent
 
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
-    env_id, families = SPLITS[split]
+    if split not in METAWORLD_ENVS:
+        raise ValueError(f"split must be one of {sorted(METAWORLD_ENVS)}, got {split!r}")
+    env_id, families = METAWORLD_ENVS[split], len(SPLITS[split])
     settings = META_WORLD_PLUS if settings is None else settings
     num_evals = settings.num_evals(families)
-    adaptation_steps = max(1, model.num_inner_steps)
+    adaptation_steps = reported_steps(model.num_inner_steps)
     envs = gym.make_vec(
         env_id,
         seed=seed,
@@ -132,8 +146,10 @@ def metaworld_evaluation(
         "split": split,
         "success": float(success),
         "mean_return": float(mean_return),
-        "success_by_family": {family.removesuffix("-v3"): float(rate) for family, rate in sorted(per_family.items())},
+        "success_by_family": {check_family(name): float(rate) for name, rate in sorted(per_family.items())},
+        "iterations": model.iterations_done,
         "adaptation_steps": adaptation_steps,
+        "inner_lr": None if model.learn_inner_lr else model.inner_lr,  # None: the learned per-step sizes
         "num_evals": num_evals,
         "max_episode_steps": max_episode_steps,
         "seed": seed,
@@ -145,6 +161,13 @@ def metaworld_evaluation(
             f"averaged over {num_evals} evaluations"
         ),
     }
+
+
+def is_current(out: Path, model: MAMLTRPO) -> bool:
+    """Whether ``out`` holds Metaworld's evaluator's record of ``model`` as trained now (a run resumed to more
+    iterations after it was scored is scored again)."""
+    path = Path(out) / METAWORLD_EVALUATION
+    return path.is_file() and json.loads(path.read_text()).get("iterations") == model.iterations_done
 
 
 def write_metaworld_evaluation(

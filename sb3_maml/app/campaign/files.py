@@ -57,7 +57,7 @@ def copy_newest(run: Path, dest: Path) -> Path:
     (:func:`~sb3_maml.app.reporting.training_gap.may_be_chosen`): its final evaluation chooses among them, wherever
     it ends.
 
-    :raises FileNotFoundError: if ``run`` has no checkpoint.
+    :raises FileNotFoundError: if ``run`` has no checkpoint or no config.json.
     """
     newest = newest_checkpoint(run / CHECKPOINTS)
     config = json.loads((run / CONFIG).read_text())["config"]

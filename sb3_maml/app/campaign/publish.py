@@ -97,8 +97,8 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
         f"The campaign of [plan.toml]({PLAN_COPY}), written by `ml10-maml campaign --publish`. Success (%) on the "
         "final evaluation's tasks before any inner step (k=0) and after the steps the run reports"
         + (
-            "; beside it, held-out success by Metaworld's own `metalearning_evaluation` as Meta-World+ ran it (the "
-            "first 3 episodes to end per family, pooled over its envs; each run's results.md says more)."
+            "; beside it, held-out success by Metaworld's own `metalearning_evaluation` with Meta-World+'s "
+            "settings, which counts otherwise (each run's results.md says how)."
             if second
             else "."
         ),

@@ -31,8 +31,17 @@ CHOSEN = "chosen.json"
 RULE = "highest mean success over k=1..K on the training tasks; ties: the larger size"
 
 
+def size_name(size: float) -> str:
+    """How a size is written in ``chosen.json`` and in its folder's name.
+
+    >>> size_name(0.003), size_name(1 / 3)
+    ('0.003', '0.333333')
+    """
+    return f"{size:g}"
+
+
 def size_directory(run: Path, size: float) -> Path:
-    return run / STEP_SIZES / f"inner-lr-{size:g}"
+    return run / STEP_SIZES / f"inner-lr-{size_name(size)}"
 
 
 SCORES = "mean_success_k1_to_K_percent"
@@ -47,7 +56,7 @@ def chosen_directory(run: Path, grid: Sequence[float]) -> Path | None:
     if not path.is_file():
         return None
     choice = json.loads(path.read_text())
-    if {float(size) for size in choice.get(SCORES, {})} != {float(size) for size in grid}:
+    if set(choice.get(SCORES, {})) != {size_name(size) for size in grid}:
         return None
     return size_directory(run, float(choice["chosen"]))
 
@@ -92,7 +101,7 @@ def choose_step_size(
     chosen = choose(scores)
     write_json_atomic(
         run / STEP_SIZES / CHOSEN,
-        {"rule": RULE, SCORES: {f"{s:g}": v for s, v in scores.items()}, "chosen": chosen},
+        {"rule": RULE, SCORES: {size_name(s): v for s, v in scores.items()}, "chosen": chosen},
     )
     logger.info("%s: inner step %g chosen on training tasks (%s)", run, chosen, scores)
     return chosen

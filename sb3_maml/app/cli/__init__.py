@@ -175,9 +175,10 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
     evaluate.add_argument(
         "--metaworld-evaluator",
         action="store_true",
-        help="also score the model with Metaworld's own metalearning_evaluation as Meta-World+ ran it (20 envs, 40 "
-        "goals per held-out family, 10 adaptation episodes, 3 counted episodes, mean actions, after the model's "
-        "trained steps), into metaworld_evaluation.json and results.md beside the evaluation's own count",
+        help="also score the model with Metaworld's own metalearning_evaluation with Meta-World+'s settings "
+        "(sb3_maml.app.metaworld_evaluator.META_WORLD_PLUS: its envs, goals and episodes; mean actions; after the "
+        "model's trained steps, at --inner-lr if given) on episodes of --max-episode-steps (Meta-World+'s: 500), "
+        "into metaworld_evaluation.json and results.md beside the evaluation's own count",
     )
 
 
@@ -246,6 +247,7 @@ def _main(argv: Sequence[str] | None) -> int:
 
 def _evaluate(args: argparse.Namespace) -> None:
     from sb3_maml.app.experiment import evaluated_model, final_evaluation
+    from sb3_maml.app.metaworld_evaluator import OUR_ENVS, write_metaworld_evaluation
     from sb3_maml.app.reporting.report import make_report
 
     if args.train_tasks is not None and args.train_env is None:
@@ -261,7 +263,7 @@ def _evaluate(args: argparse.Namespace) -> None:
             f"held-out --env (its run held out {trained.get('eval_env')})"
         )
     sampling_of(args).apply(model)
-    metaworld_split = "ML10-test-v0" if args.metaworld_evaluator else None  # the families Metaworld's evaluator uses
+    metaworld_split = OUR_ENVS["test"] if args.metaworld_evaluator else None  # the families Metaworld's evaluator uses
     for flag, env_id in (
         ("--env", args.env),
         ("--train-env", args.train_env),
@@ -284,8 +286,6 @@ def _evaluate(args: argparse.Namespace) -> None:
     )
     args.out.mkdir(parents=True, exist_ok=True)
     if args.metaworld_evaluator:
-        from sb3_maml.app.metaworld_evaluator import write_metaworld_evaluation
-
         write_metaworld_evaluation(model, args.out, args.max_episode_steps, args.seed)
     final_evaluation(model, args.out, config, args.seed, args.train_env is not None, model_record=record)
     make_report(args.out)

@@ -230,18 +230,20 @@ def training_gap_markdown(results: dict[str, Any]) -> list[str]:
 
 def metaworld_evaluator_markdown(record: dict[str, Any], ours: dict[str, Any]) -> list[str]:
     """The lines of ``results.md`` that show Metaworld's own evaluator beside the final evaluation's number."""
-    here = ours["final_success_percent"].get(record["split"])
+    here, source = ours["final_success_percent"].get(record["split"]), ours["sources"].get(record["split"])
     families = ", ".join(f"{family} {100 * rate:.1f}" for family, rate in record["success_by_family"].items())
     return [
         "## Metaworld's own evaluator",
         "",
         f"`{record['evaluator']}` on `{record['env']}` after {record['adaptation_steps']} inner step(s): success "
         f"**{100 * record['success']:.1f}%**, return {record['mean_return']:.1f}"
-        + (f" (this run's own count above: {here:.1f}%)" if here is not None else "")
+        + (f" (this run's own count above: {here:.1f}%, {source})" if here is not None else "")
         + f". It counts {record['counts']}; the table above counts each task's own episodes once. By family (%): "
         + f"{families}. ({METAWORLD_EVALUATION}; {record['meta_batch_size']} envs, {record['goals_per_family']} goals "
         + f"per family, {record['adaptation_episodes']} adaptation episodes, episodes of {record['max_episode_steps']}"
-        + f" steps, {'mean' if record['deterministic'] else 'sampled'} actions, seed {record['seed']}.)",
+        + f" steps, {'mean' if record['deterministic'] else 'sampled'} actions, seed {record['seed']}"
+        + ("" if record.get("inner_lr") is None else f", a fixed inner step of {record['inner_lr']:g}")
+        + ".)",
         "",
     ]
 

@@ -302,12 +302,23 @@ def training_gap_over_seeds(runs: Sequence[RunLogs]) -> dict[str, Any] | None:
     }
 
 
+EVALUATOR_SETTINGS = ("meta_batch_size", "goals_per_family", "adaptation_episodes", "evaluation_episodes")
+"""The fields of ``metaworld_evaluation.json`` that say how Metaworld's evaluator ran (``EvaluatorSettings``')."""
+
+
 def metaworld_evaluator_over_seeds(runs: Sequence[RunLogs], reps: int, seed: int) -> dict[str, Any] | None:
     """Each seed's held-out success by Metaworld's own evaluator (``metaworld_evaluation.json``, percent), their mean
     with a t-interval and their IQM with a seed-level bootstrap interval; None unless every run was scored by it."""
     records = [run.metaworld_evaluator for run in runs]
     if not records or not all(records):
         return None
+    for key in ("env", "max_episode_steps", "adaptation_steps", "deterministic", *EVALUATOR_SETTINGS):
+        values = {repr(record.get(key)) for record in records}
+        if len(values) > 1:
+            raise ValueError(
+                f"Metaworld's evaluator scored the runs differently in {key} ({', '.join(sorted(values))}): "
+                "aggregate runs scored alike"
+            )
     points = np.array([[100 * record["success"]] for record in records])
     return {
         "evaluator": records[0]["evaluator"],

@@ -42,6 +42,7 @@ def test_evaluate_scores_with_metaworld_s_evaluator_after_the_trained_steps_seed
     record = json.loads((tmp_path / "e" / "metaworld_evaluation.json").read_text())
     assert record["env"] == "Meta-World/ML10-test" and record["num_evals"] == 2  # 5 families x 2 goals // 5 envs
     assert record["adaptation_steps"] == 2 and record["deterministic"]  # after the model's trained steps, mean actions
+    assert (record["iterations"], record["inner_lr"]) == (0, 0.1)  # the model as saved, its fixed inner step
     assert sorted(record["success_by_family"]) == sorted(TEST_TASKS) and 0 <= record["success"] <= 1
     report = (tmp_path / "e" / "results.md").read_text()
     assert "## Metaworld's own evaluator" in report and "the first 1 episodes to end over its 1 envs" in report
@@ -59,8 +60,23 @@ def test_evaluate_scores_with_metaworld_s_evaluator_after_the_trained_steps_seed
 def test_settings_that_cannot_split_the_envs_over_the_families_are_refused_before_any_env_is_made() -> None:
     with pytest.raises(ValueError, match=r"meta_batch_size must be a multiple of the split's 5 families .* got 7"):
         EvaluatorSettings(meta_batch_size=7).num_evals(5)
+    with pytest.raises(ValueError, match=r"goals_per_family must be at most 50 and a multiple of the 4 envs .* got 42"):
+        EvaluatorSettings(goals_per_family=42).num_evals(5)
     with pytest.raises(ValueError, match="evaluation_episodes must be an integer >= 1, got 0"):
         EvaluatorSettings(evaluation_episodes=0)
+
+
+def test_a_record_of_the_model_at_fewer_iterations_is_not_current(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from sb3_maml.app.metaworld_evaluator import is_current
+
+    model = SimpleNamespace(iterations_done=40)
+    assert not is_current(tmp_path, model)  # type: ignore[arg-type]  # none yet
+    (tmp_path / "metaworld_evaluation.json").write_text(json.dumps({"iterations": 20}))
+    assert not is_current(tmp_path, model)  # type: ignore[arg-type]  # scored at 20, resumed to 40: score again
+    (tmp_path / "metaworld_evaluation.json").write_text(json.dumps({"iterations": 40}))
+    assert is_current(tmp_path, model)  # type: ignore[arg-type]
 
 
 def test_a_study_reports_metaworld_s_evaluator_per_seed_with_intervals_over_seeds_only_when_every_seed_has_it(
@@ -83,5 +99,8 @@ def test_a_study_reports_metaworld_s_evaluator_per_seed_with_intervals_over_seed
         metaworld_evaluator_table({"metaworld_evaluator": scored, "intervals": {"mean": "t", "iqm": "b"}})
     )
     assert "| 3 | 90.0 |" in table and "| IQM over seeds | 45.0 [" in table
+    runs[2].metaworld_evaluator = {**runs[2].metaworld_evaluator, "goals_per_family": 20}
+    with pytest.raises(ValueError, match=r"scored the runs differently in goals_per_family \(20, None\)"):
+        metaworld_evaluator_over_seeds(runs, reps=1000, seed=0)
     runs[1].metaworld_evaluator = {}
     assert metaworld_evaluator_over_seeds(runs, reps=1000, seed=0) is None  # one seed unscored: no aggregate

@@ -125,6 +125,16 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
         seconds = results.get("training_wall_clock_s")  # from progress.csv: every part of a resumed run
         row.append("-" if seconds is None else f"{seconds / 3600:.1f}")
         lines.append("| " + " | ".join(row) + " |")
+    hours = {spec.arm: 0.0 for spec in published}
+    for spec, results in zip(published, records, strict=True):
+        hours[spec.arm] += (results.get("training_wall_clock_s") or 0.0) / 3600
+    if hours:
+        lines += [
+            "",
+            f"Training in all: {sum(hours.values()):.1f} machine-hours ("
+            + ", ".join(f"{arm} {value:.1f}" for arm, value in hours.items())
+            + "; the final evaluations come on top).",
+        ]
     if aggregates:
         lines += ["", "Aggregates over seeds: " + ", ".join(f"[{name}]({name}/study.md)" for name in aggregates)]
         if len(aggregates) >= 2:

@@ -333,6 +333,7 @@ def test_publish_writes_runs_without_checkpoints_the_aggregates_the_comparison_a
     index = (page / "index.md").read_text()
     assert all(f"[{name}]" in index for name in RUNS) and (page / "plan.toml").read_text() == PLAN
     assert "Metaworld's evaluator" not in index  # no run was scored by it
+    assert "machine-hours (maml " in index and "multitask " in index  # the training time per arm
 
 
 def test_the_index_shows_metaworld_s_evaluator_beside_our_count_for_the_runs_it_scored(

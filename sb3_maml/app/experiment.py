@@ -38,6 +38,7 @@ from sb3_maml.app.run_directory import (
 )
 from sb3_maml.common.files import (
     checkpoint_iterations,
+    checkpoint_path,
     checkpoints,
     newest_checkpoint,
     save_atomically,
@@ -266,7 +267,7 @@ def evaluate_chosen_checkpoint(out: Path, config: ExperimentConfig, seed: int, s
         return None
     where = out / CHOSEN_CHECKPOINT
     where.mkdir(exist_ok=True)
-    path = out / CHECKPOINTS / f"maml_{choice['iteration']:05d}_iterations.zip"
+    path = checkpoint_path(out / CHECKPOINTS, choice["iteration"])
     model = MAMLTRPO.load(path)
     sampling.apply(model)
     logger.info("%s: checkpoint %d chosen on training tasks; its final evaluation", out, choice["iteration"])

@@ -108,7 +108,9 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
         + f"| training-task gap, last {GAP_WINDOW} iterations (points) | training hours |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if second else ""),
     ]
+    hours: dict[str, float] = {}  # training machine-hours per arm
     for spec, results in zip(published, records, strict=True):
+        hours[spec.arm] = hours.get(spec.arm, 0.0) + (results.get("training_wall_clock_s") or 0.0) / 3600
         ours = results.get("ours", {})
         final, gain = ours.get("final_success_percent", {}), ours.get("gain_points", {})
         row = [f"[{spec.name}]({spec.arm}/seed-{spec.seed}/results.md)", str(results.get("iterations", "-"))]
@@ -125,9 +127,6 @@ def index_markdown(plan: Plan, page: Path, published: list, unfinished: list[str
         seconds = results.get("training_wall_clock_s")  # from progress.csv: every part of a resumed run
         row.append("-" if seconds is None else f"{seconds / 3600:.1f}")
         lines.append("| " + " | ".join(row) + " |")
-    hours = {spec.arm: 0.0 for spec in published}
-    for spec, results in zip(published, records, strict=True):
-        hours[spec.arm] += (results.get("training_wall_clock_s") or 0.0) / 3600
     if hours:
         lines += [
             "",

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_maml.app.metaworld_evaluator import EvaluatorSettings
 from sb3_maml.app.reporting.report import EXPLORATION, TRAIN_SMOOTHING, paper_results
 from sb3_maml.app.reporting.run_logs import RunLogs
 from sb3_maml.app.reporting.statistics import (
@@ -302,7 +303,7 @@ def training_gap_over_seeds(runs: Sequence[RunLogs]) -> dict[str, Any] | None:
     }
 
 
-EVALUATOR_SETTINGS = ("meta_batch_size", "goals_per_family", "adaptation_episodes", "evaluation_episodes")
+EVALUATOR_SETTINGS = tuple(field.name for field in dataclasses.fields(EvaluatorSettings))
 """The fields of ``metaworld_evaluation.json`` that say how Metaworld's evaluator ran (``EvaluatorSettings``')."""
 
 

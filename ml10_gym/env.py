@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from typing import Any, SupportsFloat
 
@@ -16,6 +17,7 @@ from ml10_gym.limits import REWARD_FUNCTION_VERSIONS
 from ml10_gym.tasks import (
     ML10Task,
     check_family,
+    goal_variations,
     resolve_families,
     sample_tasks,
     task_from_metaworld,
@@ -53,8 +55,10 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     family only. A copy (``copy.deepcopy``, pickling) has the same configuration and task and no episode.
 
     It follows the meta-env protocol of :mod:`ml10_gym.protocol`: :meth:`sample_tasks`, :meth:`set_task`
-    (takes effect at the next reset and persists) and :meth:`get_task`. If no task was set, the first reset
-    picks one at random (reproducibly for a given ``reset(seed=...)``).
+    (takes effect at the next reset and persists) and :meth:`get_task`. Until a task is set, each reset with a seed
+    draws one from that seed (so ``reset(seed=s)`` starts the same episode whatever came before) and a reset without
+    one keeps the task drawn last. A plain reset never moves to another task: the meta-learner sets them (for one
+    RL agent trained across tasks, set a sampled task before each reset).
 
     ``info`` holds Metaworld's per-step entries, with ``success`` as a float 0.0/1.0 every step and
     ``task_name`` (the family). If MuJoCo warns of an instability or the observation is not finite, the step
@@ -103,6 +107,11 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         self.families = resolve_families(families)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if render_mode == "human" and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ValueError(  # MuJoCo's viewer would abort the process (GLFW finds no monitor)
+                "render_mode='human' opens a window and this machine has no display (neither DISPLAY nor "
+                "WAYLAND_DISPLAY is set): use render_mode='rgb_array' (offscreen, MUJOCO_GL=egl) and save the frames"
+            )
         check_int("shadow_size", shadow_size, none="the model's shadow map")
         self.shadow_size = None if shadow_size is None else int(shadow_size)
         if isinstance(benchmark_seed, bool) or not isinstance(benchmark_seed, (int, np.integer)) or benchmark_seed < 0:
@@ -114,6 +123,8 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
                 f"functions; 'v2' is the default), got {reward_function_version!r}"
             )
         self.reward_function_version = reward_function_version
+        if not isinstance(terminate_on_success, (bool, np.bool_)):  # "no" would be truthy
+            raise ValueError(f"terminate_on_success must be True or False, got {terminate_on_success!r}")
         self.terminate_on_success = bool(terminate_on_success)
         self.fast = bool(fast)
         self.render_mode = render_mode
@@ -122,6 +133,7 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         self.action_space: spaces.Box = spaces.Box(-1.0, 1.0, (4,), dtype=np.float32)  # type: ignore[assignment]
         self._init_envs()
         self._task: ML10Task | None = None  # selected by set_task, used from the next reset on
+        self._task_set = False  # whether a task was set (else each seeded reset draws one from its seed)
         self._episode_task: ML10Task | None = None
         self._episode_over = False
 
@@ -159,10 +171,16 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         family = check_family(task.family)
         if family not in self.families:
             raise ValueError(f"task of family {family!r} cannot be set on an env of families {list(self.families)}")
-        self._task = task  # the running episode, if any, keeps its task until the next reset
+        expected = goal_variations(family, self.benchmark_seed).shape[1]
+        if len(task.rand_vec) != expected or not np.isfinite(task.rand_vec).all():
+            raise ValueError(
+                f"a {family} task's rand_vec must be {expected} finite numbers (its objects' and goal's positions), "
+                f"got {task.rand_vec!r}"
+            )
+        self._task, self._task_set = task, True  # the running episode, if any, keeps its task until the next reset
 
     def get_task(self) -> ML10Task:
-        """The task set last, or the one the first reset chose."""
+        """The task set last, or the one the last seeded reset drew."""
         if self._task is None:
             raise RuntimeError("no task yet: call set_task(task) or reset() first")
         return self._task
@@ -171,16 +189,23 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[ObsType, dict[str, Any]]:
-        """Start an episode of the current task. ``options={"task": task}`` sets a task first."""
+        """Start an episode of the current task. ``options={"task": task}`` sets a task first.
+
+        Until a task is set (``set_task`` or the option), the task is drawn from ``seed``: a reset with a seed
+        starts the same episode whatever the env did before, and one without a seed keeps the task drawn last.
+        """
+        # No episode until this reset succeeds: a reset that raises leaves none to step, and _lend may give the
+        # held env back to the pool, where another meta-env can borrow it, before something below raises.
+        self._active, self._episode_task = None, None
+        if options is not None and (not isinstance(options, dict) or set(options) - {"task"}):
+            raise ValueError(f"options may hold 'task' (an ML10Task to set first) and nothing else, got {options!r}")
         super().reset(seed=seed)
-        if options and "task" in options:
+        if options is not None and "task" in options:
             self.set_task(options["task"])
-        if self._task is None:  # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
+        if self._task is None or (seed is not None and not self._task_set):
+            # drawn apart from np_random, so that sample_tasks after reset(seed) repeats
             self._task = sample_tasks(self.families, 1, np.random.default_rng(seed), self.benchmark_seed)[0]
         task = self._task
-        # No episode until this reset succeeds: _lend may give the held env back to the pool, where another
-        # meta-env can borrow it, before something below raises.
-        self._active, self._episode_task = None, None
         loan = self._lend(task)
         env = loan.env
         if seed is not None:
@@ -202,6 +227,8 @@ class ML10MetaEnv(gym.Env[ObsType, ActType]):
         if self._episode_over:
             raise RuntimeError("the episode is over (terminated or truncated); call reset() before stepping again")
         action = np.asarray(action)
+        if action.dtype.kind not in "fiu":  # a bool, complex or object array
+            raise ValueError(f"action must be an array of real numbers, got dtype {action.dtype}")
         if action.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {action.shape}")
         if not all_finite(action):

@@ -14,7 +14,7 @@ def check_episode_limit(max_episode_steps: int) -> None:
     ...
     ValueError: max_episode_steps must be between 1 and 500 (Metaworld's limit), got 501
     """
-    if not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
+    if isinstance(max_episode_steps, bool) or not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
         raise ValueError(
             f"max_episode_steps must be between 1 and {MAX_EPISODE_STEPS} (Metaworld's limit), got {max_episode_steps}"
         )

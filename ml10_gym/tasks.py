@@ -148,8 +148,9 @@ def get_task(family: str, goal_index: int, benchmark_seed: int = 0) -> ML10Task:
     """The task of ``family`` with the given goal variation index (0-49)."""
     family = check_family(family)
     table = goal_variations(family, benchmark_seed)
-    if not 0 <= goal_index < len(table):
-        raise ValueError(f"goal_index must be in 0..{len(table) - 1}, got {goal_index}")
+    integer = isinstance(goal_index, (int, np.integer)) and not isinstance(goal_index, bool)
+    if not integer or not 0 <= goal_index < len(table):
+        raise ValueError(f"goal_index must be an integer in 0..{len(table) - 1}, got {goal_index!r}")
     return ML10Task(family, int(goal_index), tuple(float(x) for x in table[goal_index]), benchmark_seed)
 
 

@@ -155,14 +155,20 @@ def setup_problem(space: gym.Space, n_inner: int, seed: int = 0):  # type: ignor
 
 
 class StepLog(BaseCallback):
+    """What a callback sees at each step: the timesteps, the episodes that ended, the rewards and actions."""
+
     def __init__(self) -> None:
         super().__init__()
         self.timesteps: list[int] = []
         self.episode_ends: list[int] = []
+        self.rewards: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
 
     def _on_step(self) -> bool:
         self.timesteps.append(self.num_timesteps)
         self.episode_ends.append(int(np.sum(self.locals["dones"])))
+        self.rewards.append(np.array(self.locals["rewards"]))
+        self.actions.append(np.array(self.locals["actions"]))
         return True
 
 

@@ -66,6 +66,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
         ValueError,
         "finite",
     ),
+    "reset-options": (
+        lambda tmp: gym.make("ML10-reach-v0").reset(seed=0, options={"tsk": ml10_gym.get_task("reach", 0)}),
+        ValueError,
+        r"options may hold 'task' \(an ML10Task to set first\) and nothing else, got \{'tsk'",
+    ),
     "shadow-size": (
         lambda tmp: gym.make("ML10-door-close-v0", shadow_size=0),
         ValueError,
@@ -84,6 +89,11 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     ),
     "not-a-meta-env": (lambda tmp: evaluate_adaptation(tiny(), "Pendulum-v1"), TypeError, "sample_tasks"),
     "hyperparameter": (lambda tmp: tiny(inner_lr=-1.0), ValueError, "inner_lr must be a finite number > 0"),
+    "no-env": (
+        lambda tmp: MAMLTRPO.load(saved_point_nav_model(tmp)).learn(1),
+        ValueError,
+        r"the model has no env .*load\(path, env=...\) or to set_env\(\)",
+    ),
     "waves": (
         lambda tmp: MAMLTRPO("MlpPolicy", _vec_env(3), meta_batch_size=4, episodes_per_task=1),
         ValueError,
@@ -117,6 +127,16 @@ CASES: dict[str, tuple[Callable[[Path], object], type[BaseException] | int, str]
     ),
     "corrupted-model": (lambda tmp: MAMLTRPO.load(corrupted(tmp)), ValueError, "model.zip.*truncated or corrupted"),
     "cli-flag": (lambda tmp: _parse(["train", "--out", str(tmp), "--inner-lr", "-1"]), 2, "must be > 0.0"),
+    "out-holds-a-run": (
+        lambda tmp: main(["train", "--out", str(_checkpointed_run(tmp, done=30)), "--config", "smoke"]),
+        2,
+        r"holds a run already \(config.json, checkpoints\): continue it with --resume .*or give another --out",
+    ),
+    "out-is-a-file": (
+        lambda tmp: _parse(["evaluate", "m.zip", "--out", str(_a_file(tmp) / "sub")]),
+        2,
+        r"is a file, not a directory",
+    ),
     "resume-without-checkpoint": (lambda tmp: main(["train", "--resume", str(tmp)]), 2, "not a run directory"),
     "resume-other-length": (
         lambda tmp: main(["train", "--resume", str(_checkpointed_run(tmp, done=30)), "--iterations", "20"]),
@@ -327,6 +347,11 @@ def _point_nav_with_dict_observations() -> gym.Env:
     env = point_nav()
     space = gym.spaces.Dict({"position": env.observation_space})
     return TransformObservation(env, lambda obs: {"position": obs}, space)
+
+
+def _a_file(tmp: Path) -> Path:
+    (tmp / "notes.txt").write_text("not a directory")
+    return tmp / "notes.txt"
 
 
 def _parse(argv: list[str]) -> int:

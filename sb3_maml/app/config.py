@@ -183,7 +183,8 @@ class ExperimentConfig:
             raise ValueError(f"baseline must be one of {', '.join(map(repr, BASELINES))}, got {self.baseline!r}")
         if self.learn_inner_lr and self.num_inner_steps == 0:
             raise ValueError("learn_inner_lr needs num_inner_steps >= 1 (0 inner steps: nothing to learn)")
-        check_episode_limit(self.max_episode_steps)
+        if {self.env, self.eval_env} & set(ml10_env_ids()):  # Metaworld's horizon; a user's meta-env has its own
+            check_episode_limit(self.max_episode_steps)
         if self.metaworld_evaluator and self.eval_env not in ml10_env_ids():
             raise ValueError(
                 "metaworld_evaluator scores the model on Metaworld's own ML10 held-out split: it needs an ML10 "

@@ -101,6 +101,7 @@ def train(
         record_resume(out / CONFIG, iterations=config.iterations)
         logger.info("resuming %s from %s (%d iterations done)", out, checkpoint.name, done)
     else:
+        model = MAMLTRPO(config.policy, env, seed=seed, **config.model_kwargs(), **sampling.model_kwargs())  # checks
         out.mkdir(parents=True, exist_ok=True)
         write_json_atomic(
             out / CONFIG,
@@ -112,7 +113,6 @@ def train(
                 "started": time.ctime(),
             },
         )
-        model = MAMLTRPO(config.policy, env, seed=seed, **config.model_kwargs(), **sampling.model_kwargs())
         model.set_logger(run_logger(out))
         history = []
     evaluations = MetaEvalCallback(
@@ -388,3 +388,18 @@ def load_run(out: Path) -> tuple[ExperimentConfig, int]:
         raise FileNotFoundError(f"{out} is not a run directory (no config.json): nothing to resume")
     data = json.loads((out / CONFIG).read_text())
     return ExperimentConfig.from_record(data["config"]), int(data["seed"])
+
+
+def refuse_a_run_directory(out: Path) -> None:
+    """Refuse to start a new run in ``out`` if it holds one already (its config.json, model or checkpoints), which
+    the new run would overwrite in part: its final evaluation and report would stay beside another model, and a
+    later resume would continue its checkpoints under the new configuration.
+
+    :raises ValueError: naming what ``out`` holds, ``--resume`` and another ``--out``.
+    """
+    held = [name for name in (CONFIG, MODEL, CHECKPOINTS) if (out / name).exists()]
+    if held:
+        raise ValueError(
+            f"{out} holds a run already ({', '.join(held)}): continue it with --resume {out}, or give another --out "
+            "(nothing was written)"
+        )

@@ -34,6 +34,7 @@ from stable_baselines3.common.distributions import (
     Distribution,
 )
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import FlattenExtractor
 from torch import nn
 from torch.func import functional_call, grad_and_value, vmap
@@ -66,10 +67,17 @@ class _ActorOutput(nn.Module):
         self.policy = policy
 
     def forward(self, obs: th.Tensor) -> th.Tensor:
-        features = cast(th.Tensor, self.policy.extract_features(obs, self.policy.pi_features_extractor))
         # SB3's preprocessing casts to float32; follow the weights instead, so float64 checks stay float64.
-        features = features.to(cast(th.Tensor, self.policy.action_net.weight).dtype)
+        features = actor_features(self.policy, obs).to(cast(th.Tensor, self.policy.action_net.weight).dtype)
         return self.policy.action_net(self.policy.mlp_extractor.forward_actor(features))
+
+
+def actor_features(policy: ActorCriticPolicy, obs: th.Tensor) -> th.Tensor:
+    """The actor's features of ``obs``: SB3's preprocessing, then the policy's features extractor (the shared one,
+    or the actor's own with ``share_features_extractor=False``, where SB3's ``extract_features`` gives a pair)."""
+    preprocessed = cast(th.Tensor, preprocess_obs(obs, policy.observation_space, policy.normalize_images))
+    weights = next(policy.pi_features_extractor.parameters(), None)  # SB3 casts to float32; follow the weights
+    return cast(th.Tensor, policy.pi_features_extractor(preprocessed if weights is None else preprocessed.to(weights)))
 
 
 def check_policy(policy: ActorCriticPolicy) -> None:
@@ -144,7 +152,10 @@ def actor_outputs(policy: ActorCriticPolicy, batched_params: Params, obs: th.Ten
     prefixed = {f"policy.{name}": p for name, p in batched_params.items() if name != "log_std"}
 
     def one_task(task_params: Params, task_obs: th.Tensor) -> th.Tensor:
-        return functional_call(module, task_params, (task_obs,), strict=False)
+        # tie_weights=False: a shared features extractor is one module under three names (features_extractor,
+        # pi_ and vf_features_extractor), one slot that the given name fills; tying would swap that slot once per
+        # name and put a task's tensor back in it on the way out (torch restores in the order it swapped).
+        return functional_call(module, task_params, (task_obs,), strict=False, tie_weights=False)
 
     return vmap(one_task)(prefixed, obs)
 
@@ -208,9 +219,7 @@ def _batched_mlp(
 ) -> th.Tensor:
     """The MLP actor with one weight set per task, as batched matrix products (much faster than vmap)."""
     n_tasks, n = obs.shape[:2]
-    features = cast(
-        th.Tensor, policy.extract_features(obs.reshape(n_tasks * n, *obs.shape[2:]), policy.pi_features_extractor)
-    )
+    features = actor_features(policy, obs.reshape(n_tasks * n, *obs.shape[2:]))
     x = features.to(batched_params[f"{plan[-1][0]}.weight"].dtype).reshape(n_tasks, n, -1)
     for prefix, module in plan:
         if prefix:

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import copy
 import functools
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import cloudpickle
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
@@ -52,8 +54,9 @@ def check_spaces(env: gym.Env | VecEnv) -> None:
         )
     if isinstance(action, spaces.Box) and not (np.isfinite(action.low).all() and np.isfinite(action.high).all()):
         raise ValueError(
-            f"action space {action} has infinite bounds: give the Box finite ones (the Gaussian policy's actions are "
-            "clipped to them, e.g. gymnasium.wrappers.RescaleAction or ClipAction)"
+            f"action space {action} has infinite bounds: give the Box the finite bounds its actions really have (the "
+            "Gaussian policy's actions are clipped to them), in the env or in a gymnasium.ActionWrapper that sets "
+            "action_space; gymnasium.wrappers.ClipAction cannot: the space it gives is unbounded"
         )
 
 
@@ -70,16 +73,17 @@ class Prebuilt:
 def env_factory(env: gym.Env) -> Callable[[], gym.Env]:
     """A picklable function that builds fresh copies of ``env`` (without a Monitor wrapper).
 
-    It remakes the env from its spec when the spec can be remade (then nothing of the instance travels),
-    else it deep-copies the instance.
+    The copies are deep copies of the instance, so that what a user set on it after ``gym.make`` (an attribute of
+    the unwrapped env, a wrapper) holds in every task's env, in this process and in worker processes alike. An
+    instance that cannot be pickled (worker processes receive it pickled with cloudpickle) but has a spec is remade
+    from the spec instead, with the keyword arguments it was made with.
     """
     inner = env.env if isinstance(env, Monitor) else env
     if inner.spec is not None:
         try:
-            gym.make(inner.spec).close()
+            cloudpickle.dumps(inner)
+        except Exception:  # whatever an env's pickling raises (a lock, an open renderer, a generator)
             return functools.partial(gym.make, inner.spec)
-        except (gym.error.Error, ValueError, TypeError, AttributeError):  # a spec that cannot be remade
-            pass
     return functools.partial(copy.deepcopy, inner)
 
 
@@ -157,3 +161,23 @@ def episode_limit(env: gym.Env | VecEnv, remedy: str = "or pass n_steps, the ste
             f"cannot tell the episode length: the env has no TimeLimit (make it with max_episode_steps, {remedy})"
         )
     return limit
+
+
+def warn_unless_whole_episodes(n_steps: int, env: gym.Env | VecEnv) -> None:
+    """Warn if ``n_steps`` steps per task and phase cut the env's episodes (of its TimeLimit): the last episode of each
+    task then ends at the cut, as if terminal, and with ``n_steps`` below the limit none completes (no returns, no
+    success are logged). An env without a TimeLimit is not checked.
+    """
+    try:
+        limit = episode_limit(env)
+    except ValueError:
+        return
+    if n_steps % limit:
+        warnings.warn(
+            f"n_steps={n_steps} is not a whole number of the env's {limit}-step episodes: each task's last episode is "
+            f"cut after {n_steps % limit} steps and ends there as if terminal"
+            + (" (no episode completes, so no return or success is logged)" if n_steps < limit else "")
+            + f"; n_steps=None takes episodes_per_task x {limit}",
+            UserWarning,
+            stacklevel=3,
+        )

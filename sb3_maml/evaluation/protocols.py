@@ -137,7 +137,7 @@ class StepSuccesses:
         self.success = np.zeros((n_tasks, n_steps), dtype=bool)
         self._n_steps, self._calls = n_steps, 0
 
-    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray, *_: np.ndarray) -> bool:
         wave, step = divmod(self._calls, self._n_steps)
         for j, info in enumerate(infos):
             self.success[wave * n_envs + j, step] = float(info.get("success", 0.0)) > 0

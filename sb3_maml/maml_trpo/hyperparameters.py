@@ -3,14 +3,15 @@ built, saying what is allowed."""
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Callable
 from typing import Any
 
-import numpy as np
 from torch import nn
 
 from sb3_maml.common.adaptation import ADAPTED_TENSORS, INNER_OBJECTIVES
 from sb3_maml.common.baselines import BASELINES
-from sb3_maml.common.validation import check_int
+from sb3_maml.common.validation import check_bool, check_int, check_number
 
 PAPER_ITERATIONS = 300
 """Meta-iterations of the paper's experiment: ``learn()``'s default budget."""
@@ -90,23 +91,19 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
     check_int("n_steps", args["n_steps"], none="from the env's episode limit")
     check_int("n_critic_updates", args["n_critic_updates"], minimum=0)
     check_int("num_inner_steps", args["num_inner_steps"], minimum=0)
+    for name in ("learn_inner_lr", "first_order", "adapt_log_std"):
+        check_bool(name, args[name])
     if args["learn_inner_lr"] and args["num_inner_steps"] == 0:
         raise ValueError(
             "learn_inner_lr=True needs num_inner_steps >= 1: with 0 inner steps (the multi-task control) "
             "there is no step size to learn"
         )
     for name in ("inner_lr", "target_kl"):
-        if not (isinstance(args[name], (int, float)) and np.isfinite(args[name]) and args[name] > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {args[name]!r}")
-    if not (isinstance(args["cg_damping"], (int, float)) and args["cg_damping"] >= 0):
-        raise ValueError(f"cg_damping must be a number >= 0, got {args['cg_damping']!r}")
-    if not 0 < args["line_search_shrinking_factor"] < 1:
-        raise ValueError(
-            f"line_search_shrinking_factor must be in (0, 1), got {args['line_search_shrinking_factor']!r}"
-        )
+        check_number(name, args[name], 0, low_open=True)
+    check_number("cg_damping", args["cg_damping"], 0)
+    check_number("line_search_shrinking_factor", args["line_search_shrinking_factor"], 0, 1, True, True)
     for name in ("gamma", "gae_lambda"):
-        if not 0 <= args[name] <= 1:
-            raise ValueError(f"{name} must be in [0, 1], got {args[name]!r}")
+        check_number(name, args[name], 0, 1)
     if args["baseline"] not in BASELINES:
         raise ValueError(f"baseline must be one of {', '.join(map(repr, BASELINES))}, got {args['baseline']!r}")
     if args["inner_objective"] not in INNER_OBJECTIVES:
@@ -117,14 +114,27 @@ def check_hyperparameters(args: dict[str, Any]) -> None:
         raise ValueError(
             f"adapted_tensors must be one of {', '.join(map(repr, ADAPTED_TENSORS))}, got {args['adapted_tensors']!r}"
         )
-    if not (isinstance(args["inequality_coef"], (int, float)) and np.isfinite(args["inequality_coef"])):
-        raise ValueError(f"inequality_coef must be a finite number >= 0, got {args['inequality_coef']!r}")
-    if args["inequality_coef"] < 0:
-        raise ValueError(f"inequality_coef must be a finite number >= 0, got {args['inequality_coef']!r}")
-    if args["normalize_advantage"] not in (True, False, "variance"):
+    check_number("inequality_coef", args["inequality_coef"], 0)
+    if not (isinstance(args["normalize_advantage"], bool) or args["normalize_advantage"] == "variance"):
         raise ValueError(
             f"normalize_advantage must be True (by the std), 'variance' or False, got {args['normalize_advantage']!r}"
         )
     check_int("n_workers", args["n_workers"], none="all usable cores")
+    check_int("stats_window_size", args["stats_window_size"])
+    check_int("seed", args["seed"], minimum=0, none="a random one")
+    if not callable(args["learning_rate"]):  # SB3's schedule, or a constant
+        check_number("learning_rate", args["learning_rate"], 0, low_open=True)
     if args["use_sde"]:
         raise ValueError("use_sde=True is not supported by MAML-TRPO: the inner step adapts a plain Gaussian policy")
+
+
+def hyperparameters_of(model: Any, init: Callable[..., None]) -> dict[str, Any]:
+    """A built or loaded model's values of the arguments of its constructor ``init`` (the constructor's default for
+    one it keeps under another name), for :func:`check_hyperparameters`: ``load(path, **kwargs)`` sets its keyword
+    arguments on the model as SB3 does, without the constructor's checks."""
+    parameters = inspect.signature(init).parameters
+    skipped = ("self", "policy", "env", "_init_setup_model")
+    values = {name: getattr(model, name, p.default) for name, p in parameters.items() if name not in skipped}
+    if getattr(model, "derive_n_steps", False):  # n_steps=None: the env's episodes (0 until an env gives them)
+        values["n_steps"] = None
+    return values

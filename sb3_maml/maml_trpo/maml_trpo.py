@@ -21,12 +21,20 @@ from sb3_maml.common import adaptation
 from sb3_maml.common.adaptation import AdaptedTensors, InnerObjective, Params
 from sb3_maml.common.files import load_intact
 from sb3_maml.common.global_state import torch_threads
-from sb3_maml.common.meta_env import ACTION_SPACES, check_meta_vec_env, check_waves, episode_limit, given_meta_env
+from sb3_maml.common.meta_env import (
+    ACTION_SPACES,
+    check_meta_vec_env,
+    check_waves,
+    episode_limit,
+    given_meta_env,
+    warn_unless_whole_episodes,
+)
 from sb3_maml.maml_trpo import persistence, progress, step_sizes
 from sb3_maml.maml_trpo.advantages import Baseline, PhaseBatch, fit_value_network, make_phase_batch
 from sb3_maml.maml_trpo.hyperparameters import (
     PAPER_ITERATIONS,
     check_hyperparameters,
+    hyperparameters_of,
     on_policy_arguments,
     reported_steps,
 )
@@ -37,6 +45,8 @@ from sb3_maml.maml_trpo.task_stream import TaskStream
 from sb3_maml.sampling import Rollouts, Sampler, StopCollection, training_sampler, usable_cores
 
 SelfMAMLTRPO = TypeVar("SelfMAMLTRPO", bound="MAMLTRPO")
+
+NO_ENV = "the model has no env (it was loaded without one): pass one to load(path, env=...) or to set_env()"
 
 
 class MAMLTRPO(OnPolicyAlgorithm):
@@ -50,7 +60,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         meta-envs (the tasks run in waves of its size, which must divide ``meta_batch_size``).
     :param meta_batch_size: tasks per meta-iteration.
     :param episodes_per_task: episodes per task and phase (``n_steps=None``: this times the episode limit).
-    :param n_steps: steps per task and phase (fixed: an episode that ends early is followed by a new one).
+    :param n_steps: steps per task and phase (fixed: an episode that ends early is followed by a new one); None:
+        ``episodes_per_task`` times the env's episode limit, taken again from the env given to ``set_env`` or ``load``.
     :param inner_lr: the inner step size ``alpha`` (with ``learn_inner_lr``: every learned step size's start).
     :param num_inner_steps: inner policy-gradient steps per task; 0 trains the multi-task control (the same outer
         step on the tasks' data, no inner step), which can still be evaluated after steps of size ``inner_lr``.
@@ -142,6 +153,7 @@ class MAMLTRPO(OnPolicyAlgorithm):
         super().__init__(policy, given_meta_env(env), **on_policy)  # type: ignore[arg-type]  # env None: a load
         # the inner step
         self.meta_batch_size, self.episodes_per_task = meta_batch_size, episodes_per_task
+        self.derive_n_steps = n_steps is None  # n_steps follows the env's episode limit, through set_env and load
         self.inner_lr, self.num_inner_steps, self.learn_inner_lr = inner_lr, num_inner_steps, learn_inner_lr
         self.first_order, self.inner_objective, self.adapted_tensors = first_order, inner_objective, adapted_tensors
         self.adapt_log_std, self.inequality_coef = adapt_log_std, inequality_coef
@@ -162,11 +174,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
             self._setup_model()
 
     def _setup_model(self) -> None:
+        check_hyperparameters(hyperparameters_of(self, type(self).__init__))  # also what load(**kwargs) set
         self._setup_lr_schedule()
         if self.env is not None:
             check_waves(self.env, self.meta_batch_size)
-            if not self.n_steps:
+            if self.derive_n_steps or not self.n_steps:
                 self.n_steps = self.episodes_per_task * episode_limit(self.env)
+            warn_unless_whole_episodes(self.n_steps, self.env)
         self.set_random_seed(self.seed)
         self.policy = self.policy_class(  # type: ignore[assignment]
             self.observation_space, self.action_space, self.lr_schedule, use_sde=False, **self.policy_kwargs
@@ -190,7 +204,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
     def sampler(self) -> Sampler:
         """The backend that collects meta-batches on the training env (:func:`~sb3_maml.sampling.training_sampler`)."""
         if self._sampler is None:
-            assert self.env is not None, "the model has no env; pass one to load() or set_env()"
+            if self.env is None:
+                raise ValueError(NO_ENV)
             self._sampler = training_sampler(
                 self.env, self.policy, self.n_workers, self.sampler_class, self.sampler_kwargs
             )
@@ -201,6 +216,9 @@ class MAMLTRPO(OnPolicyAlgorithm):
         check_meta_vec_env(env)
         super().set_env(env, force_reset)
         check_waves(self.env, self.meta_batch_size)  # type: ignore[arg-type]
+        if self.derive_n_steps:  # the new env's episodes, whole, as a model built on it would take them
+            self.n_steps = self.episodes_per_task * episode_limit(self.env)  # type: ignore[arg-type]
+        warn_unless_whole_episodes(self.n_steps, self.env)  # type: ignore[arg-type]
         if self._sampler is not None:
             self._sampler.close()
         self._sampler = None
@@ -236,10 +254,13 @@ class MAMLTRPO(OnPolicyAlgorithm):
         return True
 
     def _step_hook(self, callback: BaseCallback) -> Any:
-        def on_step(n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+        def on_step(
+            n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray, rewards: np.ndarray, actions: np.ndarray
+        ) -> bool:
             self.num_timesteps += n_envs
             self._update_info_buffer(infos, dones)
-            callback.update_locals({"infos": infos, "dones": dones, "n_envs": n_envs})
+            step = {"infos": infos, "dones": dones, "rewards": rewards, "actions": actions, "n_envs": n_envs}
+            callback.update_locals(step)  # the names SB3's collect_rollouts gives callbacks
             return bool(callback.on_step())
 
         return on_step
@@ -347,6 +368,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         :class:`~sb3_maml.maml_trpo.progress.StopTraining` when an iteration starts (the state is then an
         uninterrupted run's). After an exception (Ctrl-C too) ``learn`` continues from the last complete iteration.
         """
+        if self.env is None:
+            raise ValueError(NO_ENV)
         if total_timesteps is None:
             total_timesteps = PAPER_ITERATIONS * self.steps_per_iteration
         total_timesteps, callback = self._setup_learn(
@@ -491,6 +514,8 @@ class MAMLTRPO(OnPolicyAlgorithm):
         """SB3's ``load``, with a clear error for a damaged file and ``env`` also a registered id; the random states
         it was saved with are restored (SB3's load reseeds them)."""
         persistence.refuse_a_fixed_step_for_learned_sizes(path, kwargs)
+        if "n_steps" in kwargs:  # as the constructor takes it: None follows the env's episode limit
+            kwargs["derive_n_steps"] = kwargs["n_steps"] is None
         model = load_intact(
             super().load, path, given_meta_env(env), device, custom_objects, print_system_info, force_reset, **kwargs
         )

@@ -11,8 +11,10 @@ import torch as th
 
 from sb3_maml.common.adaptation import Params
 
-StepHook = Callable[[int, list[dict[str, Any]], np.ndarray], bool]
-"""Called after every vectorised env step with (envs stepped, infos, dones); False stops collection."""
+StepHook = Callable[[int, list[dict[str, Any]], np.ndarray, np.ndarray, np.ndarray], bool]
+"""Called after every vectorised env step with (envs stepped, infos, dones, rewards, actions): the rewards and the
+policy's actions of that step (before clipping to the action space; as :class:`Rollouts` stores them: float32, a
+Discrete action as a column), one row per env; False stops collection."""
 
 
 def keep_going(*_: Any) -> bool:
@@ -77,8 +79,8 @@ class RecordedSteps:
     def __init__(self) -> None:
         self.steps: list[tuple[list[dict[str, Any]], np.ndarray]] = []
 
-    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
-        self.steps.append((list(infos), np.array(dones, dtype=bool)))
+    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray, *_: np.ndarray) -> bool:
+        self.steps.append((list(infos), np.array(dones, dtype=bool)))  # rewards and actions travel in the rollouts
         return True
 
     @classmethod
@@ -92,13 +94,14 @@ class RecordedSteps:
             out.steps.append(([info for infos, _ in step for info in infos], np.concatenate([d for _, d in step])))
         return out
 
-    def replay(self, on_step: StepHook) -> None:
-        """Call ``on_step`` once per recorded step, with that step's infos and dones.
+    def replay(self, on_step: StepHook, rollouts: Rollouts) -> None:
+        """Call ``on_step`` once per recorded step, with that step's infos and dones and, from ``rollouts`` (the
+        collection's, its tasks in the recording's order), its rewards and actions.
 
         :raises StopCollection: when ``on_step`` returns False.
         """
-        for infos, dones in self.steps:
-            if not on_step(len(infos), infos, dones):
+        for step, (infos, dones) in enumerate(self.steps):
+            if not on_step(len(infos), infos, dones, rollouts.rewards[:, step], rollouts.actions[:, step]):
                 raise StopCollection
 
 
@@ -118,10 +121,11 @@ class Sampler(Protocol):
       processes or machines: the in-process (:class:`~sb3_maml.sampling.local.LocalSampler`), process and Ray
       backends give bitwise equal rollouts, episode returns (float64 sums of the env's own rewards, as SB3's
       ``Monitor`` sums them) and successes.
-    - The callbacks' step sequence: ``on_step(n_envs, infos, dones)`` is called once per vectorised step of the
-      ``len(tasks)`` tasks (or of each wave of a VecEnv), with the infos the envs gave (their own keys,
-      ``Monitor``'s ``episode``, the VecEnv's ``terminal_observation``). A backend that collects elsewhere records
-      them there and replays them once the rollouts have arrived (:class:`RecordedSteps`): the same calls with
+    - The callbacks' step sequence: ``on_step(n_envs, infos, dones, rewards, actions)`` is called once per
+      vectorised step of the ``len(tasks)`` tasks (or of each wave of a VecEnv), with the infos the envs gave (their
+      own keys, ``Monitor``'s ``episode``, the VecEnv's ``terminal_observation``) and the step's rewards and actions.
+      A backend that collects elsewhere records the infos and dones there and replays them once the rollouts have
+      arrived (:class:`RecordedSteps`, the rewards and actions from the rollouts): the same calls with
       equal infos, except ``info["episode"]["t"]``, the wall-clock seconds ``Monitor`` measured where the env ran,
       and except that the calls come after the whole collection (a callback that stops it saves no time). When
       ``on_step`` returns False it raises :class:`StopCollection`.

@@ -157,7 +157,7 @@ class VecEnvSampler:
                     episode_rewards[j], running_success[j] = [], 0.0
             episode_start = dones.astype(np.float32)
             obs = new_obs
-            stopped = not on_step(n_envs, infos, dones)
+            stopped = not on_step(n_envs, infos, dones, out.rewards[rows, step], out.actions[rows, step])
             if stopped:
                 break
         out.seconds["env"] += env_seconds

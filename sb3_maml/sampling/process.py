@@ -208,8 +208,9 @@ class ProcessSampler:
                     self._workers[rank] = None
             raise
         parts = [results[rank] for rank in sorted(results)]
-        RecordedSteps.concatenate([steps for _, steps in parts]).replay(on_step)
-        return Rollouts.concatenate([rollouts for rollouts, _ in parts])
+        joined = Rollouts.concatenate([rollouts for rollouts, _ in parts])
+        RecordedSteps.concatenate([steps for _, steps in parts]).replay(on_step, joined)
+        return joined
 
     def _run(self, requests: dict[int, tuple[str, Any]]) -> dict[int, Any]:
         """Send each worker its request (starting it first where needed) and gather the replies."""

@@ -421,8 +421,9 @@ class RaySampler:
                 pool.stop(rank)
             raise
         ordered = [parts[rank] for rank in sorted(parts)]
-        RecordedSteps.concatenate([steps for _, steps in ordered]).replay(on_step)
-        return Rollouts.concatenate([rollouts for rollouts, _ in ordered])
+        joined = Rollouts.concatenate([rollouts for rollouts, _ in ordered])
+        RecordedSteps.concatenate([steps for _, steps in ordered]).replay(on_step, joined)
+        return joined
 
     def close(self) -> None:
         """Close this sampler's envs in its actors and release them: the actors no other sampler uses stop, and the

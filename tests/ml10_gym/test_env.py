@@ -166,6 +166,21 @@ def test_reset_without_task_samples_one_deterministically() -> None:
     assert a.unwrapped.get_task() == b.unwrapped.get_task()
 
 
+def test_a_seeded_reset_without_a_task_set_starts_the_same_episode_whatever_the_env_did_before() -> None:
+    fresh, used = gym.make("ML10-train-v0"), gym.make("ML10-train-v0")
+    first, _ = fresh.reset(seed=0)
+    used.reset(seed=5)
+    used.step(used.action_space.sample())
+    again, info = used.reset(seed=0)
+    assert used.unwrapped.get_task() == fresh.unwrapped.get_task()
+    np.testing.assert_array_equal(again, first)
+    drawn = used.unwrapped.get_task()
+    assert used.reset()[1]["task_name"] == info["task_name"] and used.unwrapped.get_task() == drawn  # no seed: kept
+    used.unwrapped.set_task(ml10_gym.get_task("reach", 3))
+    used.reset(seed=7)
+    assert used.unwrapped.get_task() == ml10_gym.get_task("reach", 3)  # a task set is never redrawn
+
+
 def test_env_pickles_its_tasks_not_itself() -> None:
     env = gym.make("ML10-test-v0")
     tasks = env.unwrapped.sample_tasks(10)

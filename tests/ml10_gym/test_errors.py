@@ -29,7 +29,7 @@ def test_unknown_family_lists_the_valid_names(call: object) -> None:
     assert all(family in message for family in ml10_gym.ALL_TASKS)
 
 
-@pytest.mark.parametrize("steps", [0, -5, 501, 10_000])
+@pytest.mark.parametrize("steps", [0, -5, 501, 10_000, True])  # True is no length (it was 1)
 def test_episode_limit_outside_1_to_500_is_refused_at_make(steps: int) -> None:
     with pytest.raises(ValueError, match="max_episode_steps"):
         gym.make("ML10-reach-v0", max_episode_steps=steps)
@@ -68,6 +68,52 @@ def test_step_before_reset_is_a_clear_error() -> None:
         gym.make("ML10-reach-v0").step(np.zeros(4, dtype=np.float32))
     with pytest.raises(RuntimeError, match="before reset"):
         ml10_gym.ML10MetaEnv("reach").step(np.zeros(4, dtype=np.float32))
+
+
+def test_a_reset_that_raises_leaves_no_episode_to_step_on() -> None:
+    env = gym.make("ML10-door-close-v0", max_episode_steps=5)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    with pytest.raises(ValueError, match=r"'reach'.*door-close"):
+        env.reset(options={"task": ml10_gym.get_task("reach", 0)})
+    with pytest.raises(RuntimeError, match="after a reset that raised"):
+        env.unwrapped.step(np.zeros(4, dtype=np.float32))
+
+
+@pytest.mark.parametrize("options", [{"tsk": 1}, {"task": None, "seed": 3}, [1, 2], "task"])
+def test_reset_options_other_than_a_task_are_refused_not_ignored(options: object) -> None:
+    with pytest.raises(ValueError, match=r"options may hold 'task' .* and nothing else"):
+        gym.make("ML10-reach-v0").unwrapped.reset(seed=0, options=options)  # type: ignore[arg-type]
+
+
+def test_a_goal_index_or_a_flag_of_the_wrong_type_is_refused_naming_it() -> None:
+    with pytest.raises(ValueError, match=r"goal_index must be an integer in 0..49, got 2.7"):
+        ml10_gym.get_task("reach", 2.7)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="terminate_on_success must be True or False, got 'no'"):
+        gym.make("ML10-reach-v0", terminate_on_success="no")
+
+
+def test_a_hand_made_task_whose_positions_do_not_fit_its_family_is_refused_at_set_task() -> None:
+    env = gym.make("ML10-reach-v0").unwrapped
+    task = ml10_gym.get_task("reach", 0)
+    for rand_vec in (task.rand_vec[:2], (float("nan"),) * len(task.rand_vec)):
+        with pytest.raises(ValueError, match=f"a reach task's rand_vec must be {len(task.rand_vec)} finite numbers"):
+            env.set_task(ml10_gym.ML10Task("reach", -1, rand_vec))
+
+
+def test_an_action_of_bools_or_complex_numbers_is_refused() -> None:
+    env = gym.make("ML10-reach-v0")
+    env.reset(seed=0)
+    for action in (np.ones(4, dtype=bool), np.ones(4, dtype=complex)):
+        with pytest.raises(ValueError, match=f"real numbers, got dtype {action.dtype}"):
+            env.unwrapped.step(action)
+
+
+def test_human_rendering_without_a_display_is_refused_at_make_not_aborted(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ValueError, match="no display .*render_mode='rgb_array'"):
+        gym.make("ML10-reach-v0", render_mode="human")
 
 
 def test_task_of_another_family_names_both() -> None:

@@ -27,13 +27,14 @@ from ml10_gym import MAX_EPISODE_STEPS
 from sb3_maml.app.cli.campaign import add_campaign_command, run_campaign_command
 from sb3_maml.app.cli.compare import add_compare_command, run_compare
 from sb3_maml.app.cli.options import (
-    EPISODE_STEPS,
     POSITIVE_FLOAT,
     POSITIVE_INT,
+    SEED,
     check_env_fits,
     evaluation_mode_options,
     given_overrides,
     no_video_option,
+    output_directory,
     protocol_option,
     run_config,
     run_directory_options,
@@ -106,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _evaluate_options(evaluate)
-    sampling_options(evaluate)
+    sampling_options(evaluate, resumable=False)
     protocol_option(evaluate, default="ours")
 
     plot = commands.add_parser(
@@ -132,7 +133,9 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
     """``ml10-maml evaluate``'s options; their defaults are the paper configuration's final evaluation."""
     paper = CONFIGS["paper"]
     evaluate.add_argument("model", type=Path, help="a model saved by MAMLTRPO.save (e.g. runs/a/model.zip)")
-    evaluate.add_argument("--out", type=Path, required=True, help="directory for final_evaluation.json and figures")
+    evaluate.add_argument(
+        "--out", type=output_directory, required=True, help="directory for final_evaluation.json and figures"
+    )
     evaluate.add_argument(
         "--env",
         default=paper.eval_env,
@@ -159,11 +162,12 @@ def _evaluate_options(evaluate: argparse.ArgumentParser) -> None:
     )
     evaluate.add_argument(
         "--max-episode-steps",
-        type=EPISODE_STEPS,
-        help=f"episode length, 1-{MAX_EPISODE_STEPS} (default: --env's registered one, {paper.max_episode_steps} "
-        "for ML10's ids, the paper's)",
+        type=POSITIVE_INT,
+        help=f"episode length, 1-{MAX_EPISODE_STEPS} on ML10's meta-envs (Metaworld's limit), any length >= 1 on "
+        f"a meta-env of your own (default: --env's registered one, {paper.max_episode_steps} for ML10's ids, the "
+        "paper's)",
     )
-    evaluate.add_argument("--seed", type=int, default=0, help="evaluation seed (default 0)")
+    evaluate.add_argument("--seed", type=SEED, default=0, help="evaluation seed (default 0)")
     evaluate.add_argument(
         "--inner-lr",
         type=POSITIVE_FLOAT,
@@ -197,6 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # PyOpenGL's INFO at import: "No OpenGL_accelerate"
     log = logging.getLogger("ml10-maml")
     try:
         if args.command == "plot":
@@ -232,6 +237,7 @@ def _main(argv: Sequence[str] | None) -> int:
                 out = args.resume
             else:
                 config, seed, out = run_config(args), args.seed, args.out
+                experiment.refuse_a_run_directory(out)
             progress, sampling = not args.no_progress_bar, sampling_of(args)
             if args.command == "train":
                 experiment.train(out, config, seed, progress_bar=progress, resume=resume, sampling=sampling)

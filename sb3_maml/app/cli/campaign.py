@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from sb3_maml.app.cli.options import POSITIVE_INT, sampling_options
+from sb3_maml.app.cli.options import POSITIVE_INT, output_directory, sampling_options
 
 if TYPE_CHECKING:
     from sb3_maml.app.campaign.plan import Plan, RunSpec
@@ -63,7 +63,7 @@ def add_campaign_command(commands: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     campaign.add_argument("plan", type=Path, metavar="PLAN", help="the plan (TOML)")
-    campaign.add_argument("--out", type=Path, required=True, help="campaign directory (one folder per arm)")
+    campaign.add_argument("--out", type=output_directory, required=True, help="campaign directory (one folder per arm)")
     campaign.add_argument(
         "--stop-after",
         type=duration,
@@ -111,7 +111,7 @@ def add_campaign_command(commands: argparse._SubParsersAction) -> None:
         "storage across nodes",
     )
     campaign.add_argument("--no-progress-bar", action="store_true", help="no progress bar (e.g. for batch jobs)")
-    sampling_options(campaign, ray_address=False)
+    sampling_options(campaign, ray_address=False, resumable=False)
 
 
 @contextlib.contextmanager

@@ -6,6 +6,8 @@ import argparse
 import logging
 from pathlib import Path
 
+from sb3_maml.app.cli.options import output_directory
+
 
 def add_compare_command(commands: argparse._SubParsersAction) -> None:
     """The ``compare`` subcommand's parser."""
@@ -29,7 +31,9 @@ def add_compare_command(commands: argparse._SubParsersAction) -> None:
     compare.add_argument(
         "--reference", metavar="NAME", help="the study the others are compared with (a name), e.g. the control"
     )
-    compare.add_argument("--out", type=Path, required=True, help="directory for comparison.json, .md and .png")
+    compare.add_argument(
+        "--out", type=output_directory, required=True, help="directory for comparison.json, .md and .png"
+    )
 
 
 def run_compare(args: argparse.Namespace) -> None:

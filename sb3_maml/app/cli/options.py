@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -28,6 +29,8 @@ def number(kind: type, low: float, high: float | None = None, above_low: bool = 
             raise argparse.ArgumentTypeError(
                 f"expected {'an integer' if kind is int else 'a number'}, got {text!r}"
             ) from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
         if (value <= low if above_low else value < low) or (high is not None and value > high):
             bound = f"> {low}" if above_low else f">= {low}"
             raise argparse.ArgumentTypeError(f"must be {bound}{'' if high is None else f' and <= {high}'}, got {text}")
@@ -42,6 +45,17 @@ NON_NEGATIVE_INT = number(int, 0)
 POSITIVE_FLOAT = number(float, 0.0, above_low=True)
 NON_NEGATIVE_FLOAT = number(float, 0.0)
 EPISODE_STEPS = number(int, 1, MAX_EPISODE_STEPS)
+SEED = number(int, 0, 2**32 - 1)  # numpy's and Gymnasium's range
+
+
+def output_directory(text: str) -> Path:
+    """An argparse type: a directory to write into, refused if it (or a folder it would be made in) is a file."""
+    path = Path(text)
+    for place in (path, *path.parents):
+        if place.exists() and not place.is_dir():
+            where = "" if place == path else f" (in the path {text})"
+            raise argparse.ArgumentTypeError(f"{place} is a file, not a directory{where}")
+    return path
 
 
 def training_options(
@@ -69,7 +83,7 @@ def training_options(
         "a 2x512 policy, 100 iterations, their protocol; docs/guide/metaworld_plus.md); options given as well "
         "override a preset",
     )
-    group.add_argument("--seed", type=int, default=0, help=seed_help)
+    group.add_argument("--seed", type=SEED, default=0, help=seed_help)
     group.add_argument("--iterations", type=POSITIVE_INT, help=f"meta-iterations (paper: {paper.iterations})")
     group.add_argument(
         "--meta-batch-size", type=POSITIVE_INT, help=f"tasks per iteration (paper: {paper.meta_batch_size})"
@@ -199,11 +213,13 @@ def evaluation_mode_options(parser: argparse.ArgumentParser | argparse._Argument
     )
 
 
-def sampling_options(parser: argparse.ArgumentParser, ray_address: bool = True) -> None:
+def sampling_options(parser: argparse.ArgumentParser, ray_address: bool = True, resumable: bool = True) -> None:
     """``--sampler``, ``--n-workers``, ``--ray-address``: how meta-batches are collected (never the results).
 
-    :param ray_address: whether to add ``--ray-address`` (``campaign`` has its own: where its runs go)."""
-    group = parser.add_argument_group("sampling (changes speed, never results; allowed with --resume)")
+    :param ray_address: whether to add ``--ray-address`` (``campaign`` has its own: where its runs go).
+    :param resumable: whether the command has a ``--resume``, with which these options may change."""
+    resumes = "; allowed with --resume" if resumable else ""
+    group = parser.add_argument_group(f"sampling (changes speed, never results{resumes})")
     group.add_argument(
         "--sampler",
         choices=SAMPLERS,
@@ -243,7 +259,7 @@ def protocol_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, d
 def run_directory_options(parser: argparse.ArgumentParser, what: str) -> None:
     """``--out`` (a new run directory, helped as ``what``) or ``--resume DIR``, one of them required."""
     where = parser.add_mutually_exclusive_group(required=True)
-    where.add_argument("--out", type=Path, help=what)
+    where.add_argument("--out", type=output_directory, help=what)
     where.add_argument(
         "--resume",
         type=Path,

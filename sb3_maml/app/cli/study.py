@@ -12,6 +12,7 @@ from sb3_maml.app.cli.options import (
     given_overrides,
     no_video_option,
     number,
+    output_directory,
     run_config,
     sampling_of,
     sampling_options,
@@ -38,7 +39,7 @@ def add_study_command(commands: argparse._SubParsersAction) -> None:
         "numbers, and a figure of each seed's success before and after adaptation.",
     )
     where = study.add_mutually_exclusive_group(required=True)
-    where.add_argument("--out", type=Path, help="study directory (one seed-<k>/ run directory per seed)")
+    where.add_argument("--out", type=output_directory, help="study directory (one seed-<k>/ run directory per seed)")
     where.add_argument(
         "--resume",
         type=Path,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_maml.app.cli.options import EPISODE_STEPS, POSITIVE_INT, number, saved_model
+from sb3_maml.app.cli.options import EPISODE_STEPS, POSITIVE_INT, SEED, number, output_directory, saved_model
 
 
 def add_video_command(commands: argparse._SubParsersAction) -> None:
@@ -23,8 +23,8 @@ def add_video_command(commands: argparse._SubParsersAction) -> None:
     which.add_argument("--all-families", action="store_true", help="one video per held-out family")
     video.add_argument("--task", type=number(int, 0, 49), default=0, help="goal variation 0-49 (default 0)")
     video.add_argument("--steps", type=POSITIVE_INT, help="inner steps of the adapted panel (default: the model's)")
-    video.add_argument("--out", type=Path, required=True, help="directory for the mp4 and gif files")
-    video.add_argument("--seed", type=int, default=0, help="seed of adaptation and rendered episodes (default 0)")
+    video.add_argument("--out", type=output_directory, required=True, help="directory for the mp4 and gif files")
+    video.add_argument("--seed", type=SEED, default=0, help="seed of adaptation and rendered episodes (default 0)")
     video.add_argument(
         "--max-episode-steps", type=EPISODE_STEPS, default=150, help="episode length (default 150, the paper's)"
     )

@@ -147,7 +147,8 @@ RUN_FIGURES: tuple[RunFigure, ...] = (
         "fig4_train_tasks.png",
         _train_tasks,
         "final success per training family, beside the paper's",
-        "training logs or a final evaluation",
+        "per-family success on training tasks: progress.csv's, or a final evaluation with them "
+        "(`ml10-maml evaluate --train-env`)",
         _has_train_families,
     ),
     RunFigure(

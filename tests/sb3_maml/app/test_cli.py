@@ -269,7 +269,7 @@ def test_evaluate_on_another_meta_env_keeps_its_registered_episode_length_unless
     MAMLTRPO("MlpPolicy", point_nav(), **TINY).save(tmp_path / "model.zip")  # type: ignore[arg-type]
     common = ["--env", "MAML-PointNav-v0", "--tasks", "1", "--episodes-per-step", "1", "--num-inner-steps", "1"]
     assert gym.spec("MAML-PointNav-v0").max_episode_steps == 100
-    for given, length in ((None, 100), ("7", 7)):
+    for given, length in ((None, 100), ("7", 7), ("600", 600)):  # Metaworld's 500-step horizon is ML10's alone
         out = tmp_path / f"eval-{given}"
         extra = [] if given is None else ["--max-episode-steps", given]
         assert main(["evaluate", str(tmp_path / "model.zip"), "--out", str(out), *common, *extra]) == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -11,17 +12,30 @@ import pytest
 import torch as th
 from stable_baselines3.common.distributions import kl_divergence
 from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from sb3_maml.common import adaptation
 
 
-def make_policy(action_space: gym.Space, dtype: th.dtype = th.float32) -> ActorCriticPolicy:
+class LinearFeatures(BaseFeaturesExtractor):
+    """A features extractor with parameters of its own, as users write them for SB3."""
+
+    def __init__(self, observation_space: gym.spaces.Box, features_dim: int = 5) -> None:
+        super().__init__(observation_space, features_dim)
+        self.linear = th.nn.Linear(int(np.prod(observation_space.shape)), features_dim)
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return th.tanh(self.linear(obs))
+
+
+def make_policy(action_space: gym.Space, dtype: th.dtype = th.float32, **policy_kwargs: Any) -> ActorCriticPolicy:
     policy = ActorCriticPolicy(
         gym.spaces.Box(-1, 1, (3,)),
         action_space,
         lambda _: 1e-3,
         net_arch={"pi": [6, 6], "vf": [4]},
         activation_fn=th.nn.Tanh,
+        **policy_kwargs,
     )
     return policy.to(dtype)
 
@@ -37,11 +51,17 @@ def task_data(policy: ActorCriticPolicy, n_tasks: int = 3, n: int = 7, seed: int
     return obs, actions, advantages
 
 
-@pytest.fixture(params=["box", "discrete"])
+EXTRACTORS = {
+    "own-extractor": {"features_extractor_class": LinearFeatures},  # one module under three names in the policy
+    "unshared-extractors": {"features_extractor_class": LinearFeatures, "share_features_extractor": False},
+}
+
+
+@pytest.fixture(params=["box", "discrete", *EXTRACTORS])
 def policy(request: pytest.FixtureRequest) -> ActorCriticPolicy:
     th.manual_seed(0)
-    space = gym.spaces.Box(-1, 1, (2,)) if request.param == "box" else gym.spaces.Discrete(4)
-    return make_policy(space)
+    space = gym.spaces.Discrete(4) if request.param == "discrete" else gym.spaces.Box(-1, 1, (2,))
+    return make_policy(space, **EXTRACTORS.get(request.param, {}))
 
 
 def test_actor_parameters_leave_out_the_value_head(policy: ActorCriticPolicy) -> None:
@@ -87,6 +107,7 @@ def test_inner_step_never_touches_the_policy(policy: ActorCriticPolicy) -> None:
     for key, value in policy.state_dict().items():
         assert th.equal(value, before[key])
     assert all(p.grad is None for p in policy.parameters())
+    assert all(isinstance(p, th.nn.Parameter) for p in policy.parameters())  # none left a task's tensor behind
 
 
 def test_parameters_kept_out_of_adaptation_pass_through() -> None:

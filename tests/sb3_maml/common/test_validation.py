@@ -25,6 +25,15 @@ def test_experiment_config_refuses_episodes_when_longer_than_metaworld_allows() 
     assert ExperimentConfig(max_episode_steps=MAX_EPISODE_STEPS).max_episode_steps == MAX_EPISODE_STEPS
     with pytest.raises(ValueError, match=f"between 1 and {MAX_EPISODE_STEPS}.*got {MAX_EPISODE_STEPS + 1}"):
         ExperimentConfig(max_episode_steps=MAX_EPISODE_STEPS + 1)
+    with pytest.raises(ValueError, match=f"between 1 and {MAX_EPISODE_STEPS}"):  # held out on ML10 alone
+        ExperimentConfig(env="MAML-PointNav-v0", max_episode_steps=MAX_EPISODE_STEPS + 1)
+
+
+def test_experiment_config_allows_a_meta_env_of_the_users_own_its_own_episode_length() -> None:
+    own = {"env": "MAML-PointNav-v0", "eval_env": "MAML-PointNav-v0"}
+    assert ExperimentConfig(**own, max_episode_steps=2_000).max_episode_steps == 2_000  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="max_episode_steps must be an integer >= 1, got 0"):
+        ExperimentConfig(**own, max_episode_steps=0)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -79,11 +80,40 @@ def test_paper_defaults() -> None:
         ({"gamma": 1.5}, "gamma"),
         ({"fisher_subsample": 0}, "fisher_subsample"),
         ({"meta_batch_size": 2.5}, "meta_batch_size"),
+        ({"first_order": "no"}, "first_order must be True or False, got 'no'"),  # a truthy string turned it on
+        ({"learn_inner_lr": 1}, "learn_inner_lr must be True or False"),
+        ({"adapt_log_std": "x"}, "adapt_log_std must be True or False"),
+        ({"inner_lr": True}, r"inner_lr must be a finite number > 0, got True"),
+        ({"gamma": "0.99"}, r"gamma must be a finite number in \[0, 1\], got '0.99'"),
+        ({"line_search_shrinking_factor": "0.8"}, r"in \(0, 1\), got '0.8'"),
+        ({"cg_damping": float("inf")}, "cg_damping must be a finite number >= 0, got inf"),  # skipped every step
+        ({"normalize_advantage": 1}, "normalize_advantage must be True"),
+        ({"learning_rate": -1e-3}, "learning_rate must be a finite number > 0"),
+        ({"seed": 1.5}, "seed must be None"),
     ],
 )
 def test_bad_hyperparameters_are_refused(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         MAMLTRPO("MlpPolicy", point_nav(), **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"target_kl": -1.0}, "target_kl must be a finite number > 0"),
+        ({"gamma": 2.0}, "gamma"),
+        ({"n_steps": 0}, "n_steps"),
+    ],
+)
+def test_bad_hyperparameters_given_to_load_are_refused_as_the_constructor_refuses_them(
+    tmp_path: Path, kwargs: dict, match: str
+) -> None:
+    tiny_model().save(tmp_path / "model.zip")
+    with pytest.raises(ValueError, match=match):
+        MAMLTRPO.load(tmp_path / "model.zip", env=point_nav(), **kwargs)
+    if "n_steps" not in kwargs:  # (a file's n_steps=None follows the env, so a custom 0 means that there)
+        with pytest.raises(ValueError, match=match):
+            MAMLTRPO.load(tmp_path / "model.zip", custom_objects=kwargs)  # SB3's other door, and without an env
 
 
 def test_env_without_the_protocol_is_refused_naming_the_methods() -> None:
@@ -105,6 +135,17 @@ def test_env_without_time_limit_needs_n_steps() -> None:
     with pytest.raises(ValueError, match="n_steps"):
         MAMLTRPO("MlpPolicy", PointNavEnv())
     assert MAMLTRPO("MlpPolicy", PointNavEnv(), n_steps=7, meta_batch_size=2).n_steps == 7
+
+
+def test_n_steps_that_cut_the_envs_episodes_are_warned_of_and_whole_ones_are_not() -> None:
+    with pytest.warns(UserWarning, match="n_steps=15 is not a whole number of the env's 10-step episodes"):
+        tiny_model(n_steps=15)
+    with pytest.warns(UserWarning, match="no episode completes"):
+        tiny_model(n_steps=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        tiny_model(n_steps=20)
+        tiny_model()
 
 
 def run_one_iteration(model: MAMLTRPO) -> None:
@@ -181,6 +222,36 @@ def test_policy_holds_no_graph_after_train() -> None:
     copy.deepcopy(model.policy)
     pickle.dumps(model.policy)
     assert model.phases == ()
+
+
+@pytest.mark.parametrize("share_features_extractor", [True, False])
+def test_a_features_extractor_of_the_users_own_trains_as_part_of_the_actor(share_features_extractor: bool) -> None:
+    from tests.sb3_maml.common.test_adaptation import LinearFeatures
+
+    kwargs = {"features_extractor_class": LinearFeatures, "share_features_extractor": share_features_extractor}
+    model = tiny_model(policy_kwargs={**TINY["policy_kwargs"], **kwargs})  # type: ignore[dict-item]
+    extractor = "features_extractor"  # SB3's name of the actor's (or the shared) one; the critic's own is vf_...
+    assert f"{extractor}.linear.weight" in model.actor_parameter_names
+    assert not any(name.startswith("vf_features_extractor") for name in model.actor_parameter_names)
+    before = actor_state(model)
+    model.learn(2 * model.steps_per_iteration)
+    assert all(isinstance(p, th.nn.Parameter) for p in model.policy.parameters())
+    assert not th.equal(model.policy.state_dict()[f"{extractor}.linear.weight"], before[f"{extractor}.linear.weight"])
+    model.policy.predict_values(th.zeros(1, 2))  # the value path still runs on the module's own parameters
+
+
+def test_n_steps_left_to_the_env_follows_the_episode_limit_of_an_env_given_later(tmp_path: Path) -> None:
+    model = tiny_model()  # n_steps=None: 2 episodes per task of PointNav's 10 steps
+    assert model.n_steps == 20
+    model.save(tmp_path / "model.zip")
+    assert MAMLTRPO.load(tmp_path / "model.zip", env=point_nav(25)).n_steps == 50  # whole episodes of the new env
+    assert MAMLTRPO.load(tmp_path / "model.zip").n_steps == 20  # no env: as it was saved
+    assert MAMLTRPO.load(tmp_path / "model.zip", env=point_nav(25), n_steps=30).n_steps == 30  # given: kept
+    model.set_env(point_nav(25))
+    assert model.n_steps == 50
+    fixed = tiny_model(n_steps=30)
+    fixed.set_env(point_nav(25))
+    assert fixed.n_steps == 30
 
 
 def test_two_runs_with_one_seed_are_identical() -> None:

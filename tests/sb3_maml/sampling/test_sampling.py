@@ -35,15 +35,62 @@ def test_results_do_not_depend_on_the_number_of_workers() -> None:
             assert th.equal(model.policy.state_dict()[key], value), (n_workers, key)
         assert log.timesteps == reference_log.timesteps  # callbacks see the same steps
         assert log.episode_ends == reference_log.episode_ends
+        for seen, reference_seen in ((log.rewards, reference_log.rewards), (log.actions, reference_log.actions)):
+            assert all(np.array_equal(a, b) for a, b in zip(seen, reference_seen, strict=True))
         episodes = [(e["r"], e["l"]) for e in model.ep_info_buffer]
         assert episodes == [(e["r"], e["l"]) for e in reference.ep_info_buffer]  # Monitor's, as the workers' gave
         model.sampler.close()
+
+
+def test_a_callback_sees_each_steps_rewards_and_actions_as_sb3_gives_them_and_they_sum_to_the_episodes() -> None:
+    model, log = train(2, iterations=1)
+    n_tasks, action_dim = TINY["meta_batch_size"], 2
+    assert all(r.shape == (n_tasks,) for r in log.rewards) and all(
+        a.shape == (n_tasks, action_dim) for a in log.actions
+    )
+    per_step = np.stack(log.rewards)  # (steps of both phases, tasks)
+    episode_length = 10  # point_nav's
+    sums = per_step.reshape(-1, episode_length, n_tasks).sum(axis=1)  # each episode of each task, in step order
+    monitored = [e["r"] for e in model.ep_info_buffer]  # Monitor's, in the order the episodes ended
+    np.testing.assert_allclose(sums.reshape(-1), monitored, rtol=1e-5)
+    model.sampler.close()
 
 
 def test_an_env_instance_without_spec_travels_as_a_copy() -> None:
     model, _ = train(2, iterations=1, env=PointNavEnv(), n_steps=10)
     assert model.num_timesteps == model.steps_per_iteration
     model.sampler.close()
+
+
+class ScaledPointNav(PointNavEnv):
+    """PointNav with its rewards times ``scale``, an attribute a user sets after ``gym.make``."""
+
+    scale = 1.0
+
+    def step(self, action: Any) -> Any:
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, self.scale * reward, terminated, truncated, info
+
+
+def test_what_a_user_sets_on_the_env_after_gym_make_holds_in_every_tasks_env_with_any_number_of_workers() -> None:
+    def first_phase_returns(env: gym.Env, n_workers: int) -> np.ndarray:
+        returns: list[float] = []
+
+        def on_step(local_vars: dict[str, Any], _: Any) -> bool:
+            returns.extend(i["episode"]["r"] for i in local_vars["infos"] if "episode" in i)
+            return True
+
+        model = MAMLTRPO("MlpPolicy", env, seed=0, **{**TINY, "n_workers": n_workers})
+        model.learn(model.steps_per_iteration, callback=on_step)
+        model.sampler.close()
+        return np.array(returns[: TINY["meta_batch_size"] * TINY["episodes_per_task"]])  # before the inner step
+
+    as_made = first_phase_returns(point_nav(), 1)
+    gym.register("tests/ScaledPointNav-v0", entry_point=ScaledPointNav, max_episode_steps=10)
+    for n_workers in (1, 2):  # every task's env has the setting, not only the instance given
+        env = gym.make("tests/ScaledPointNav-v0")
+        env.unwrapped.scale = 100.0  # type: ignore[attr-defined]
+        np.testing.assert_allclose(first_phase_returns(env, n_workers), 100.0 * as_made, rtol=1e-4)
 
 
 def test_worker_errors_are_reported() -> None:

@@ -112,7 +112,7 @@ def test_an_action_of_bools_or_complex_numbers_is_refused() -> None:
 def test_human_rendering_without_a_display_is_refused_at_make_not_aborted(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    with pytest.raises(ValueError, match="no display .*render_mode='rgb_array'"):
+    with pytest.raises(ValueError, match=r"no display .*render_mode='rgb_array'"):
         gym.make("ML10-reach-v0", render_mode="human")
 
 

@@ -26,12 +26,14 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 PAGES = (README, *sorted(p for p in (ROOT / "docs").rglob("*.md") if "runs" not in p.relative_to(ROOT / "docs").parts))
 """README.md and the site's own pages (the committed runs' pages under docs/runs/ are results, not documentation)."""
-TINY = "meta_batch_size=2, episodes_per_task=1, n_steps=30, n_workers=1"
+TINY = "meta_batch_size=2, episodes_per_task=1, n_workers=1"
 """The budget of a block's model: seconds, sampled in the block's own process (tests/sb3_maml/test_first_use.py runs
 the default worker processes in every way a user launches Python)."""
 
 SHRINK = {
-    'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0': f'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0, {TINY}',
+    'MAMLTRPO("MlpPolicy", "ML10-train-v0", seed=0': (  # whole episodes of 30 steps: n_steps cutting them warns
+        f'MAMLTRPO("MlpPolicy", __import__("gymnasium").make("ML10-train-v0", max_episode_steps=30), seed=0, {TINY}'
+    ),
     "model.learn(progress_bar=True)": "model.learn(model.steps_per_iteration, progress_bar=True)",
     'model.learn(callback=MetaEvalCallback("ML10-test-v0", eval_freq=10,': (
         'model.learn(model.steps_per_iteration, callback=MetaEvalCallback("ML10-test-v0", eval_freq=10, n_tasks=2, '

@@ -23,7 +23,10 @@ from tests.fresh_home import new_user_environment
 
 pytestmark = pytest.mark.subprocess
 
-TINY_ML10 = 'MAMLTRPO("MlpPolicy", "ML10-train-v0", meta_batch_size=2, episodes_per_task=1, n_steps=30, seed=0)'
+TINY_ML10 = (  # whole episodes of 30 steps (an n_steps that cut them would warn)
+    'MAMLTRPO("MlpPolicy", __import__("gymnasium").make("ML10-train-v0", max_episode_steps=30), '
+    "meta_batch_size=2, episodes_per_task=1, seed=0)"
+)
 
 DESIGN_CARD = f"""
 from sb3_maml import MAMLTRPO
@@ -127,7 +130,7 @@ class Announce(BaseCallback):
     def _on_step(self):
         return True
 
-model = {TINY_ML10.replace("n_steps=30", "n_steps=150")}
+model = {TINY_ML10.replace("max_episode_steps=30", "max_episode_steps=150")}
 try:
     model.learn(100 * model.steps_per_iteration, callback=Announce(), progress_bar=True)
 except KeyboardInterrupt:

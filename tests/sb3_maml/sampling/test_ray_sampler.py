@@ -117,10 +117,14 @@ class StepRecorder:
         self.calls: list[tuple[int, list[bool]]] = []
         self.episodes: list[tuple[int, float, int]] = []  # (call, return, length)
         self.infos: list[list[dict[str, Any]]] = []
+        self.rewards: list[list[float]] = []
 
-    def __call__(self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray) -> bool:
+    def __call__(
+        self, n_envs: int, infos: list[dict[str, Any]], dones: np.ndarray, rewards: np.ndarray, actions: np.ndarray
+    ) -> bool:
         self.calls.append((n_envs, dones.tolist()))
         self.infos.append(infos)
+        self.rewards.append(rewards.tolist())
         for info in infos:
             if "episode" in info:
                 self.episodes.append((len(self.calls), info["episode"]["r"], info["episode"]["l"]))
@@ -162,6 +166,7 @@ def test_rollouts_and_callback_steps_are_bitwise_those_of_the_other_samplers_for
         rollouts, steps = collect(sampler)
         assert_same_rollouts(rollouts, reference)
         assert steps.calls == reference_steps.calls and steps.episodes == reference_steps.episodes
+        assert steps.rewards == reference_steps.rewards  # replayed from the rollouts as the local sampler gives them
     one.close()
     three.close()
 
